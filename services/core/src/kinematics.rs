@@ -1,0 +1,218 @@
+//! Unicycle kinematics (the paper's eq. 1): exact arcs under a held input and an RK4 step.
+
+use serde::{Deserialize, Serialize};
+
+/// A planar pose: position in metres, heading in radians.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pose {
+    /// x position (m).
+    pub x: f64,
+    /// y position (m).
+    pub y: f64,
+    /// Heading (rad), measured from the x axis, counter-clockwise.
+    pub theta: f64,
+}
+
+impl Pose {
+    /// A pose from its three coordinates.
+    pub const fn new(x: f64, y: f64, theta: f64) -> Self {
+        Self { x, y, theta }
+    }
+
+    /// True when all three coordinates are finite.
+    pub fn is_finite(&self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.theta.is_finite()
+    }
+}
+
+/// A unicycle input: linear velocity `v` (m/s) and angular velocity `w` (rad/s).
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Velocity {
+    /// Linear velocity (m/s).
+    pub v: f64,
+    /// Angular velocity (rad/s).
+    pub w: f64,
+}
+
+impl Velocity {
+    /// Standing still.
+    pub const ZERO: Velocity = Velocity { v: 0.0, w: 0.0 };
+
+    /// A velocity from its two components.
+    pub const fn new(v: f64, w: f64) -> Self {
+        Self { v, w }
+    }
+
+    /// True when both components are finite.
+    pub fn is_finite(&self) -> bool {
+        self.v.is_finite() && self.w.is_finite()
+    }
+}
+
+/// Wraps an angle to `[-π, π)`.
+#[inline]
+pub fn wrap_angle(angle: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if (-PI..PI).contains(&angle) {
+        return angle;
+    }
+    let wrapped = (angle + PI).rem_euclid(TAU) - PI;
+    // rem_euclid can round up to exactly TAU for tiny negative inputs.
+    if wrapped >= PI {
+        wrapped - TAU
+    } else {
+        wrapped
+    }
+}
+
+/// `sin(φ)/φ` and `(1 − cos φ)/φ`, smooth through `φ = 0`.
+///
+/// Below `|φ| = 0.1` the Taylor series is used; its truncation error there (`φ¹⁰/11!`,
+/// about 2.5e-18) is below one ulp, so the two forms agree to rounding where they meet and
+/// the result is smooth in `φ` (no jump, unlike a "treat small w as zero" threshold).
+#[inline]
+pub fn arc_factors(phi: f64) -> (f64, f64) {
+    if phi.abs() < 0.1 {
+        let p2 = phi * phi;
+        // sin φ / φ = 1 − φ²/3! + φ⁴/5! − φ⁶/7! + φ⁸/9!
+        let s = 1.0 - p2 / 6.0 * (1.0 - p2 / 20.0 * (1.0 - p2 / 42.0 * (1.0 - p2 / 72.0)));
+        // (1 − cos φ)/φ = φ/2! − φ³/4! + φ⁵/6! − φ⁷/8! + φ⁹/10!
+        let c = phi / 2.0 * (1.0 - p2 / 12.0 * (1.0 - p2 / 30.0 * (1.0 - p2 / 56.0 * (1.0 - p2 / 90.0))));
+        (s, c)
+    } else {
+        let (sin, cos) = phi.sin_cos();
+        (sin / phi, (1.0 - cos) / phi)
+    }
+}
+
+/// The pose reached after holding `u` for `tau` seconds from `start`: an exact circular arc
+/// (a straight line when `w = 0`).
+#[inline]
+pub fn arc(start: Pose, u: Velocity, tau: f64) -> Pose {
+    let (sin_t, cos_t) = start.theta.sin_cos();
+    arc_with_heading(start, sin_t, cos_t, u, tau)
+}
+
+/// [`arc`] with `sin θ₀, cos θ₀` already computed (the prediction scans call this many times
+/// from one start).
+#[inline]
+pub fn arc_with_heading(start: Pose, sin_t: f64, cos_t: f64, u: Velocity, tau: f64) -> Pose {
+    let phi = u.w * tau;
+    let (s, c) = arc_factors(phi);
+    let dist = u.v * tau;
+    Pose {
+        x: start.x + dist * (cos_t * s - sin_t * c),
+        y: start.y + dist * (sin_t * s + cos_t * c),
+        theta: wrap_angle(start.theta + phi),
+    }
+}
+
+/// The unicycle vector field: `(ẋ, ẏ, θ̇)` at `pose` under `u`.
+#[inline]
+pub fn unicycle_rate(pose: Pose, u: Velocity) -> (f64, f64, f64) {
+    let (s, c) = pose.theta.sin_cos();
+    (u.v * c, u.v * s, u.w)
+}
+
+/// One classical Runge–Kutta step of length `h` seconds under the input `input(pose)`,
+/// for plants whose motion is not an exact arc (velocity lag, disturbances).
+pub fn rk4_step(pose: Pose, h: f64, mut input: impl FnMut(Pose, f64) -> Velocity) -> Pose {
+    let shift = |p: Pose, k: (f64, f64, f64), f: f64| Pose {
+        x: p.x + f * k.0,
+        y: p.y + f * k.1,
+        theta: p.theta + f * k.2,
+    };
+    let k1 = unicycle_rate(pose, input(pose, 0.0));
+    let p2 = shift(pose, k1, h / 2.0);
+    let k2 = unicycle_rate(p2, input(p2, h / 2.0));
+    let p3 = shift(pose, k2, h / 2.0);
+    let k3 = unicycle_rate(p3, input(p3, h / 2.0));
+    let p4 = shift(pose, k3, h);
+    let k4 = unicycle_rate(p4, input(p4, h));
+    Pose {
+        x: pose.x + h / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0),
+        y: pose.y + h / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1),
+        theta: wrap_angle(pose.theta + h / 6.0 * (k1.2 + 2.0 * k2.2 + 2.0 * k3.2 + k4.2)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use std::f64::consts::PI;
+
+    fn rk4_path(start: Pose, u: Velocity, tau: f64, steps: usize) -> Pose {
+        let h = tau / steps as f64;
+        (0..steps).fold(start, |p, _| rk4_step(p, h, |_, _| u))
+    }
+
+    fn pose_close(a: Pose, b: Pose, tol: f64) -> bool {
+        (a.x - b.x).abs() < tol && (a.y - b.y).abs() < tol && wrap_angle(a.theta - b.theta).abs() < tol
+    }
+
+    #[test]
+    fn wrap_maps_into_half_open_interval() {
+        assert_eq!(wrap_angle(PI), -PI);
+        assert_eq!(wrap_angle(-PI), -PI);
+        assert!((wrap_angle(3.0 * PI + 0.5) - (-PI + 0.5)).abs() < 1e-12);
+        assert!((wrap_angle(-7.0) - (-7.0 + 2.0 * PI)).abs() < 1e-12);
+        for k in -20..20 {
+            let a = wrap_angle(k as f64 * 0.77);
+            assert!((-PI..PI).contains(&a), "{a}");
+        }
+    }
+
+    #[test]
+    fn straight_line_and_quarter_circle() {
+        let p = arc(Pose::new(1.0, 2.0, 0.0), Velocity::new(2.0, 0.0), 1.5);
+        assert!(pose_close(p, Pose::new(4.0, 2.0, 0.0), 1e-15));
+        // Quarter turn of radius 1 counter-clockwise from the origin heading +x.
+        let q = arc(Pose::new(0.0, 0.0, 0.0), Velocity::new(PI / 2.0, PI / 2.0), 1.0);
+        assert!(pose_close(q, Pose::new(1.0, 1.0, PI / 2.0), 1e-12), "{q:?}");
+    }
+
+    #[test]
+    fn arc_is_continuous_across_zero_turn_rate() {
+        let start = Pose::new(0.3, -1.2, 0.7);
+        let tau = 5.0;
+        let mut previous: Option<Pose> = None;
+        // Sweep w through zero, including the series/closed-form junction at |wτ| = 0.1.
+        for i in -400..=400 {
+            let w = i as f64 * 1e-4;
+            let p = arc(start, Velocity::new(0.8, w), tau);
+            if let Some(q) = previous {
+                // Position moves by O(v τ² Δw), about 1e-3 here; no jump of any other size.
+                assert!(
+                    (p.x - q.x).abs() < 2e-3 && (p.y - q.y).abs() < 2e-3,
+                    "jump at w={w}"
+                );
+            }
+            previous = Some(p);
+        }
+        // Either side of the junction the two forms agree to rounding.
+        let phi = 0.1;
+        let below = arc_factors(phi * (1.0 - 1e-15));
+        let above = arc_factors(phi);
+        assert!((below.0 - above.0).abs() < 1e-14 && (below.1 - above.1).abs() < 1e-14);
+        let tiny = arc(start, Velocity::new(0.8, 1e-300), tau);
+        let zero = arc(start, Velocity::new(0.8, 0.0), tau);
+        assert_eq!(tiny, zero);
+    }
+
+    proptest! {
+        #[test]
+        fn exact_arc_matches_rk4_at_fine_steps(
+            x in -50.0..50.0f64, y in -50.0..50.0f64, th in -PI..PI,
+            v in -2.0..2.0f64, w in -3.0..3.0f64, tau in 0.0..10.0f64,
+        ) {
+            let start = Pose::new(x, y, th);
+            let u = Velocity::new(v, w);
+            let exact = arc(start, u, tau);
+            let numeric = rk4_path(start, u, tau, 2000);
+            prop_assert!(pose_close(exact, numeric, 1e-8), "{exact:?} vs {numeric:?}");
+        }
+    }
+}

@@ -1,0 +1,379 @@
+//! The paper's control laws, Lyapunov functions and held-input Lyapunov rates.
+//!
+//! Equations follow `shared/notes/paper-math.md`, which fixes two typos of the paper:
+//! the factor λ in (24), and `v_ls = K_v2·d` in (26).
+
+use crate::kinematics::{wrap_angle, Pose, Velocity};
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+/// The state of a reference (virtual robot): its pose and its piecewise-constant velocities.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReferenceState {
+    /// Reference pose `(x_r, y_r, θ_r)`.
+    pub pose: Pose,
+    /// Reference velocities `(v_r, w_r)`, constant on the current plan segment.
+    pub velocity: Velocity,
+}
+
+/// Polar error coordinates of the robot with respect to a reference (eqs. 2–3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ErrorCoords {
+    /// Distance to the reference point (m).
+    pub d: f64,
+    /// Bearing of the reference point seen from the robot, relative to its heading (rad).
+    pub alpha: f64,
+    /// Heading error `θ_r − θ_c` (rad).
+    pub e_theta: f64,
+}
+
+/// Error coordinates of `robot` with respect to `reference` (eqs. 2–3), angles wrapped to
+/// `[−π, π)`. α is set to 0 when `d ≤ alpha_zero_radius` (Remark 1): pass the arrival
+/// tolerance for the approach law and `0.0` for the tracking law (where every α term is
+/// multiplied by `d`, so only `d = 0` itself is singular).
+#[inline]
+pub fn error_coords(robot: Pose, reference: Pose, alpha_zero_radius: f64) -> ErrorCoords {
+    let ex = reference.x - robot.x;
+    let ey = reference.y - robot.y;
+    let d = ex.hypot(ey);
+    let alpha = if d <= alpha_zero_radius || d == 0.0 {
+        0.0
+    } else {
+        wrap_angle(ey.atan2(ex) - robot.theta)
+    };
+    ErrorCoords {
+        d,
+        alpha,
+        e_theta: wrap_angle(reference.theta - robot.theta),
+    }
+}
+
+/// Gains of the approach law (Section 4.1).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ApproachGains {
+    /// Weight λ of the distance term of V (eq. 22).
+    pub lambda: f64,
+    /// Linear gain `K_v1` (eq. 20).
+    pub k_v1: f64,
+    /// Angular gain `K_w1` (eq. 21).
+    pub k_w1: f64,
+}
+
+/// Gains of the tracking law (Section 4.2).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrackingGains {
+    /// Linear gain `K_v2` (eq. 25).
+    pub k_v2: f64,
+    /// Angular gain `K_w2` (eq. 26).
+    pub k_w2: f64,
+}
+
+/// The approach law (eqs. 20–21) towards a fixed target.
+///
+/// Inside the arrival tolerance (`d < arrival_tolerance`) the robot is told to stop.
+#[inline]
+pub fn approach_control(g: &ApproachGains, e: ErrorCoords, arrival_tolerance: f64) -> Velocity {
+    if e.d < arrival_tolerance {
+        return Velocity::ZERO;
+    }
+    let (sin_a, cos_a) = e.alpha.sin_cos();
+    Velocity {
+        v: g.k_v1 * cos_a * e.d,
+        w: g.k_w1 * e.alpha + g.k_v1 * cos_a * sin_a,
+    }
+}
+
+/// The approach Lyapunov function `V = ½λd² + ½α²` (eq. 22).
+#[inline]
+pub fn approach_lyapunov(g: &ApproachGains, e: ErrorCoords) -> f64 {
+    0.5 * g.lambda * e.d * e.d + 0.5 * e.alpha * e.alpha
+}
+
+/// `sin α / d`, which is 0 wherever α has been set to 0 (Remark 1), including `d = 0`.
+#[inline]
+fn sin_alpha_over_d(e: ErrorCoords) -> f64 {
+    if e.alpha == 0.0 {
+        0.0
+    } else {
+        e.alpha.sin() / e.d
+    }
+}
+
+/// The approach law's Lyapunov rate along the motion under a held input `u` (eq. 23 with λ):
+/// `V̇ = −λ d v cos α + α (−w + v sin α / d)`.
+#[inline]
+pub fn approach_lyapunov_rate(g: &ApproachGains, e: ErrorCoords, u: Velocity) -> f64 {
+    -g.lambda * e.d * u.v * e.alpha.cos() + e.alpha * (-u.w + u.v * sin_alpha_over_d(e))
+}
+
+/// The approach law's closed-loop Lyapunov rate, eq. (24) with the factor λ:
+/// `V̇ = −λ K_v1 d² cos²α − K_w1 α²`.
+#[inline]
+pub fn approach_closed_loop_rate(g: &ApproachGains, e: ErrorCoords) -> f64 {
+    let c = e.alpha.cos();
+    -g.lambda * g.k_v1 * e.d * e.d * c * c - g.k_w1 * e.alpha * e.alpha
+}
+
+/// The polar error dynamics of the approach problem (eq. 19): `(ḋ, α̇)` under `u`.
+#[inline]
+pub fn approach_error_rate(e: ErrorCoords, u: Velocity) -> [f64; 2] {
+    [-u.v * e.alpha.cos(), -u.w + u.v * sin_alpha_over_d(e)]
+}
+
+/// Quantities of the tracking law that depend on the geometry only (eqs. 27–28): the desired
+/// velocity vector `u_d = v_r·(cos θ_r, sin θ_r) + K_v2·e`, its heading θ_md and length v_md.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrackingGeometry {
+    /// Position error vector `e = p_r − p_c`.
+    pub e: Vector2<f64>,
+    /// Desired velocity vector `u_d`.
+    pub u_d: Vector2<f64>,
+    /// Modified desired heading θ_md (eq. 27); equal to θ_c when `u_d = 0`.
+    pub theta_md: f64,
+    /// Modified desired linear velocity v_md = |u_d| (eq. 28).
+    pub v_md: f64,
+}
+
+impl TrackingGeometry {
+    /// The geometry of `robot` tracking `reference` with gains `g`.
+    #[inline]
+    pub fn new(g: &TrackingGains, robot: Pose, reference: &ReferenceState) -> Self {
+        let e = Vector2::new(reference.pose.x - robot.x, reference.pose.y - robot.y);
+        let (sr, cr) = reference.pose.theta.sin_cos();
+        let u_d = Vector2::new(cr, sr) * reference.velocity.v + e * g.k_v2;
+        let v_md = u_d.norm();
+        // u_d = 0 only when the robot sits on a stopped reference: θ_md is then undefined and
+        // is taken as the robot's own heading, so that the heading term of V vanishes.
+        let theta_md = if v_md == 0.0 {
+            robot.theta
+        } else {
+            u_d.y.atan2(u_d.x)
+        };
+        Self {
+            e,
+            u_d,
+            theta_md,
+            v_md,
+        }
+    }
+
+    /// `θ̇_md = (u_d × u̇_d)/|u_d|²` when the robot moves with linear velocity `v`
+    /// (`v̇_r = 0`: piecewise-constant reference).
+    #[inline]
+    pub fn theta_md_rate(&self, g: &TrackingGains, robot: Pose, reference: &ReferenceState, v: f64) -> f64 {
+        if self.v_md == 0.0 {
+            return 0.0;
+        }
+        let (sr, cr) = reference.pose.theta.sin_cos();
+        let (sc, cc) = robot.theta.sin_cos();
+        let vr = reference.velocity.v;
+        let wr = reference.velocity.w;
+        let u_d_rate = Vector2::new(-sr, cr) * (vr * wr)
+            + (Vector2::new(cr, sr) * vr - Vector2::new(cc, sc) * v) * g.k_v2;
+        (self.u_d.x * u_d_rate.y - self.u_d.y * u_d_rate.x) / (self.v_md * self.v_md)
+    }
+}
+
+/// The tracking law (eqs. 25–28, with `v_ls = K_v2·d`).
+#[inline]
+pub fn tracking_control(g: &TrackingGains, robot: Pose, reference: &ReferenceState) -> Velocity {
+    let geo = TrackingGeometry::new(g, robot, reference);
+    let (sc, cc) = robot.theta.sin_cos();
+    let vr = reference.velocity.v;
+    let (sr, cr) = reference.pose.theta.sin_cos();
+    // Components of u_d along and across the robot's heading:
+    // along = K_v2 d cos α + v_r cos e_θ (eq. 25), across = K_v2 d sin α + v_r sin e_θ.
+    let heading = Vector2::new(cc, sc);
+    let v = geo.u_d.dot(&heading);
+    let d_sin_alpha = cc * geo.e.y - sc * geo.e.x;
+    let across = g.k_v2 * d_sin_alpha + vr * (cc * sr - sc * cr);
+    let w = geo.theta_md_rate(g, robot, reference, v) + geo.v_md * (g.k_w2 * across + d_sin_alpha);
+    Velocity { v, w }
+}
+
+/// The tracking Lyapunov function `V = ½d² + 1 − cos(θ_md − θ_c)` (eq. 29).
+#[inline]
+pub fn tracking_lyapunov(g: &TrackingGains, robot: Pose, reference: &ReferenceState) -> f64 {
+    let geo = TrackingGeometry::new(g, robot, reference);
+    0.5 * geo.e.norm_squared() + 1.0 - (geo.theta_md - robot.theta).cos()
+}
+
+/// V and its rate along the motion under a held input `u`, for the tracking law:
+/// `V̇ = v_r d cos(α − e_θ) − v d cos α + sin(θ_md − θ_c)·(θ̇_md(v) − w)`.
+#[inline]
+pub fn tracking_lyapunov_and_rate(
+    g: &TrackingGains,
+    robot: Pose,
+    reference: &ReferenceState,
+    u: Velocity,
+) -> (f64, f64) {
+    let geo = TrackingGeometry::new(g, robot, reference);
+    let (sc, cc) = robot.theta.sin_cos();
+    let (sr, cr) = reference.pose.theta.sin_cos();
+    // d·ḋ = e · (v_r h_r − v h_c), written without α so that it holds at d = 0.
+    let e_rate = Vector2::new(cr, sr) * reference.velocity.v - Vector2::new(cc, sc) * u.v;
+    let heading_error = geo.theta_md - robot.theta;
+    let (s_he, c_he) = heading_error.sin_cos();
+    let v_lyap = 0.5 * geo.e.norm_squared() + 1.0 - c_he;
+    let rate = geo.e.dot(&e_rate) + s_he * (geo.theta_md_rate(g, robot, reference, u.v) - u.w);
+    (v_lyap, rate)
+}
+
+/// The tracking law's closed-loop Lyapunov rate, eq. (30):
+/// `V̇ = −K_v2 d² − K_w2 (K_v2 d sin α + v_r sin e_θ)²`.
+#[inline]
+pub fn tracking_closed_loop_rate(g: &TrackingGains, e: ErrorCoords, v_r: f64) -> f64 {
+    let across = g.k_v2 * e.d * e.alpha.sin() + v_r * e.e_theta.sin();
+    -g.k_v2 * e.d * e.d - g.k_w2 * across * across
+}
+
+/// The polar error dynamics of the tracking problem (eq. 3): `(ḋ, α̇, ė_θ)` under `u`.
+#[inline]
+pub fn tracking_error_rate(e: ErrorCoords, u: Velocity, reference: Velocity) -> [f64; 3] {
+    let s_over_d = sin_alpha_over_d(e);
+    let (s_ae, c_ae) = (e.alpha - e.e_theta).sin_cos();
+    let ref_term = if e.d == 0.0 { 0.0 } else { reference.v * s_ae / e.d };
+    [
+        -u.v * e.alpha.cos() + reference.v * c_ae,
+        -u.w + u.v * s_over_d - ref_term,
+        reference.w - u.w,
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::arc;
+    use proptest::prelude::*;
+    use std::f64::consts::PI;
+
+    fn rel_close(a: f64, b: f64, rel: f64) -> bool {
+        (a - b).abs() <= rel * a.abs().max(b.abs()).max(1e-12)
+    }
+
+    const APPROACH: ApproachGains = ApproachGains {
+        lambda: 0.01,
+        k_v1: 0.1,
+        k_w1: 0.1,
+    };
+    const TRACKING: TrackingGains = TrackingGains { k_v2: 0.8, k_w2: 0.1 };
+
+    #[test]
+    fn paper_reach_start_drives_backwards() {
+        // Fig. 3: from (−10, 0, π) the target is straight behind: α = −π, v = −K_v1·d = −1 m/s.
+        let e = error_coords(Pose::new(-10.0, 0.0, PI), Pose::new(0.0, 0.0, 0.0), 0.01);
+        assert!((e.d - 10.0).abs() < 1e-12);
+        let u = approach_control(&APPROACH, e, 0.01);
+        assert!((u.v + 1.0).abs() < 1e-12, "{u:?}");
+    }
+
+    #[test]
+    fn approach_stops_inside_tolerance_and_alpha_is_zero_there() {
+        let e = error_coords(Pose::new(0.005, 0.0, 1.0), Pose::new(0.0, 0.0, 0.0), 0.01);
+        assert_eq!(e.alpha, 0.0);
+        assert_eq!(approach_control(&APPROACH, e, 0.01), Velocity::ZERO);
+        assert_eq!(approach_lyapunov_rate(&APPROACH, e, Velocity::ZERO), 0.0);
+    }
+
+    #[test]
+    fn tracking_on_a_stopped_reference_is_at_rest() {
+        let reference = ReferenceState {
+            pose: Pose::new(1.0, 1.0, 0.3),
+            velocity: Velocity::ZERO,
+        };
+        let robot = Pose::new(1.0, 1.0, -2.0);
+        assert_eq!(tracking_control(&TRACKING, robot, &reference), Velocity::ZERO);
+        assert_eq!(tracking_lyapunov(&TRACKING, robot, &reference), 0.0);
+    }
+
+    #[test]
+    fn degenerate_tracking_state_has_v_two_and_zero_rate() {
+        // d = 0, e_θ = π: the law drives backwards along the path and V stays at 2.
+        let reference = ReferenceState {
+            pose: Pose::new(0.0, 2.0, PI),
+            velocity: Velocity::new(0.2, 0.1),
+        };
+        let robot = Pose::new(0.0, 2.0, 0.0);
+        let u = tracking_control(&TRACKING, robot, &reference);
+        let (v, rate) = tracking_lyapunov_and_rate(&TRACKING, robot, &reference, u);
+        assert!((v - 2.0).abs() < 1e-12);
+        assert!(rate.abs() < 1e-12);
+    }
+
+    fn approach_v_along(start: Pose, target: Pose, u: Velocity, tau: f64) -> f64 {
+        approach_lyapunov(&APPROACH, error_coords(arc(start, u, tau), target, 0.0))
+    }
+
+    proptest! {
+        #[test]
+        fn approach_held_rate_is_derivative_of_v(
+            x in -20.0..20.0f64, y in -20.0..20.0f64, th in -PI..PI,
+            v in -2.0..2.0f64, w in -2.0..2.0f64,
+        ) {
+            let target = Pose::new(0.0, 0.0, 0.0);
+            let robot = Pose::new(x, y, th);
+            let e = error_coords(robot, target, 0.0);
+            // Stay clear of the target and of α's wrap at ±π, where V is not differentiable.
+            prop_assume!(e.d > 0.5 && e.alpha.abs() < PI - 0.05);
+            let u = Velocity::new(v, w);
+            let h = 1e-6;
+            let fd = (approach_v_along(robot, target, u, h) - approach_v_along(robot, target, u, -h)) / (2.0 * h);
+            let rate = approach_lyapunov_rate(&APPROACH, e, u);
+            prop_assert!((fd - rate).abs() <= 1e-6 * (1.0 + rate.abs()), "fd {fd} rate {rate}");
+        }
+
+        #[test]
+        fn approach_rate_under_the_law_is_eq_24(
+            x in -200.0..200.0f64, y in -200.0..200.0f64, th in -PI..PI,
+        ) {
+            let e = error_coords(Pose::new(x, y, th), Pose::new(0.0, 0.0, 0.0), 0.0);
+            prop_assume!(e.d > 0.01);
+            let u = approach_control(&APPROACH, e, 0.0);
+            let held = approach_lyapunov_rate(&APPROACH, e, u);
+            let closed = approach_closed_loop_rate(&APPROACH, e);
+            prop_assert!(rel_close(held, closed, 1e-9), "{held} vs {closed}");
+            prop_assert!(closed <= 0.0);
+        }
+
+        #[test]
+        fn tracking_held_rate_is_derivative_of_v(
+            x in -5.0..5.0f64, y in -5.0..5.0f64, th in -PI..PI,
+            rth in -PI..PI, vr in 0.0..1.0f64, wr in -1.0..1.0f64,
+            v in -2.0..2.0f64, w in -2.0..2.0f64,
+        ) {
+            let robot = Pose::new(x, y, th);
+            let reference = ReferenceState { pose: Pose::new(0.5, -0.3, rth), velocity: Velocity::new(vr, wr) };
+            let u = Velocity::new(v, w);
+            let v_at = |tau: f64| {
+                let r = ReferenceState { pose: arc(reference.pose, reference.velocity, tau), velocity: reference.velocity };
+                tracking_lyapunov(&TRACKING, arc(robot, u, tau), &r)
+            };
+            let geo = TrackingGeometry::new(&TRACKING, robot, &reference);
+            prop_assume!(geo.v_md > 0.05);
+            let h = 1e-6;
+            let fd = (v_at(h) - v_at(-h)) / (2.0 * h);
+            let (_, rate) = tracking_lyapunov_and_rate(&TRACKING, robot, &reference, u);
+            prop_assert!((fd - rate).abs() <= 1e-5 * (1.0 + rate.abs()), "fd {fd} rate {rate}");
+        }
+
+        #[test]
+        fn tracking_rate_under_the_law_is_eq_30(
+            x in -50.0..50.0f64, y in -50.0..50.0f64, th in -PI..PI,
+            rth in -PI..PI, vr in 0.0..1.0f64, wr in -1.0..1.0f64,
+        ) {
+            let robot = Pose::new(x, y, th);
+            let reference = ReferenceState { pose: Pose::new(1.0, 2.0, rth), velocity: Velocity::new(vr, wr) };
+            let geo = TrackingGeometry::new(&TRACKING, robot, &reference);
+            prop_assume!(geo.v_md > 1e-3);
+            let u = tracking_control(&TRACKING, robot, &reference);
+            let (_, held) = tracking_lyapunov_and_rate(&TRACKING, robot, &reference, u);
+            let e = error_coords(robot, reference.pose, 0.0);
+            let closed = tracking_closed_loop_rate(&TRACKING, e, vr);
+            // Both sides are sums of terms of size up to ~d²; compare relative to that scale.
+            let scale = closed.abs().max(TRACKING.k_v2 * e.d * e.d).max(1e-12);
+            prop_assert!((held - closed).abs() <= 1e-9 * scale, "{held} vs {closed}");
+        }
+    }
+}

@@ -1,0 +1,30 @@
+//! # stc-core
+//!
+//! All of the project's control mathematics, pure and deterministic (no I/O, no clocks, no
+//! threads): unicycle kinematics, the error coordinates, the approach and tracking laws of
+//! Santos et al. with their Lyapunov functions and held-input rates, the approach/tracking
+//! supervisor, reference plans, the triggering rules with their self-triggered prediction,
+//! scenarios and presets, and the reference simulator [`simulate`].
+//!
+//! The services, the experiments and the benchmarks all call this crate; none re-implements it.
+
+pub mod kinematics;
+pub mod laws;
+pub mod metrics;
+pub mod plan;
+pub mod plant;
+pub mod report;
+pub mod scenario;
+pub mod simulate;
+pub mod supervisor;
+pub mod time;
+pub mod trigger;
+
+pub use kinematics::{Pose, Velocity};
+pub use plan::Plan;
+pub use report::{RunRecorder, RunReport, UpdateRecord};
+pub use scenario::{preset, RunSpec, Scenario, ScenarioError, PRESET_NAMES};
+pub use simulate::{simulate, SimulationError};
+pub use supervisor::{ControlDecision, Phase, PhaseContext, Supervisor};
+pub use time::Nanos;
+pub use trigger::{predict_next, Prediction, Rule, TriggerReason, TriggerSettings};

@@ -1,0 +1,119 @@
+//! RMS distance error on the metric grid, over the whole run and per phase.
+
+use crate::plan::Plan;
+use crate::plant::PoseSample;
+use crate::supervisor::{Phase, PhaseContext};
+use serde::{Deserialize, Serialize};
+
+/// Running sums of `d²` on the metric grid.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DistanceAccumulator {
+    sum_squares: f64,
+    samples: u64,
+}
+
+impl DistanceAccumulator {
+    /// Adds one distance sample.
+    #[inline]
+    pub fn add(&mut self, d: f64) {
+        self.sum_squares += d * d;
+        self.samples += 1;
+    }
+
+    /// The RMS of the samples so far, or `None` without samples.
+    pub fn rms(&self) -> Option<f64> {
+        (self.samples > 0).then(|| (self.sum_squares / self.samples as f64).sqrt())
+    }
+
+    /// Number of samples.
+    pub fn samples(&self) -> u64 {
+        self.samples
+    }
+}
+
+/// The distance metrics of a run: total and per phase.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct DistanceMetrics {
+    /// Over the whole horizon.
+    pub total: DistanceAccumulator,
+    /// While approaching.
+    pub approaching: DistanceAccumulator,
+    /// While tracking.
+    pub tracking: DistanceAccumulator,
+    /// The distance at the latest sample (m).
+    pub last: Option<f64>,
+}
+
+impl DistanceMetrics {
+    /// Adds the ground-truth samples of one inter-update interval, during which the phase
+    /// context `ctx` was active; `d` is measured to the reference of that phase.
+    pub fn add_interval(&mut self, plan: &Plan, ctx: PhaseContext, samples: &[PoseSample]) {
+        for s in samples {
+            let r = ctx.reference(plan, s.t).pose;
+            let d = (r.x - s.pose.x).hypot(r.y - s.pose.y);
+            self.total.add(d);
+            self.last = Some(d);
+            match ctx.phase {
+                Phase::Approaching => self.approaching.add(d),
+                Phase::Tracking => self.tracking.add(d),
+            }
+        }
+    }
+}
+
+/// Minimum, mean and maximum of a set of durations, in seconds.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct IntervalStats {
+    /// Shortest (s).
+    pub min_s: f64,
+    /// Mean (s).
+    pub mean_s: f64,
+    /// Longest (s).
+    pub max_s: f64,
+}
+
+impl IntervalStats {
+    /// The statistics of `values`, or `None` if empty.
+    pub fn of(values: impl IntoIterator<Item = f64>) -> Option<Self> {
+        let mut n = 0u64;
+        let (mut min, mut max, mut sum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+        for v in values {
+            n += 1;
+            min = min.min(v);
+            max = max.max(v);
+            sum += v;
+        }
+        (n > 0).then(|| IntervalStats {
+            min_s: min,
+            mean_s: sum / n as f64,
+            max_s: max,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::Pose;
+
+    #[test]
+    fn rms_of_known_samples() {
+        let plan = Plan::fixed(Pose::new(0.0, 0.0, 0.0));
+        let ctx = PhaseContext {
+            phase: Phase::Approaching,
+            reference_epoch: 0,
+        };
+        let mut m = DistanceMetrics::default();
+        let samples = [3.0, 4.0].map(|x| PoseSample {
+            t: 0,
+            pose: Pose::new(x, 0.0, 0.0),
+        });
+        m.add_interval(&plan, ctx, &samples);
+        assert!((m.total.rms().unwrap() - (12.5f64).sqrt()).abs() < 1e-15);
+        assert_eq!(m.tracking.rms(), None);
+        assert_eq!(m.approaching.samples(), 2);
+        let st = IntervalStats::of([1.0, 2.0, 6.0]).unwrap();
+        assert_eq!((st.min_s, st.mean_s, st.max_s), (1.0, 3.0, 6.0));
+        assert_eq!(IntervalStats::of([]), None);
+    }
+}

@@ -1,0 +1,88 @@
+//! The robot as the simulator and the plant service see it: a pose that holds each command
+//! exactly (arcs) between updates, sampled on the metric grid for ground truth.
+
+use crate::kinematics::{arc_with_heading, Pose, Velocity};
+use crate::time::{to_seconds, Nanos};
+
+/// One ground-truth sample of the robot's pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseSample {
+    /// Run time of the sample (ns).
+    pub t: Nanos,
+    /// The robot's true pose then.
+    pub pose: Pose,
+}
+
+/// The ideal unicycle plant: the paper's model, moving on exact arcs under held commands.
+#[derive(Clone, Debug)]
+pub struct IdealPlant {
+    t: Nanos,
+    pose: Pose,
+}
+
+impl IdealPlant {
+    /// A plant at `pose` at run time 0.
+    pub fn new(pose: Pose) -> Self {
+        Self { t: 0, pose }
+    }
+
+    /// Current run time of the plant (ns).
+    pub fn time(&self) -> Nanos {
+        self.t
+    }
+
+    /// Current pose.
+    pub fn pose(&self) -> Pose {
+        self.pose
+    }
+
+    /// Holds `u` from the plant's current time until `until`, appending the ground-truth
+    /// samples on the metric grid (multiples of `grid`) in `[now, until)` to `samples`.
+    ///
+    /// Every pose, sampled or final, is computed directly from the pose at the start of the
+    /// interval, so no error accumulates within an interval.
+    pub fn hold(&mut self, u: Velocity, until: Nanos, grid: Nanos, samples: &mut Vec<PoseSample>) {
+        let start = self.pose;
+        let t0 = self.t;
+        let (sin0, cos0) = start.theta.sin_cos();
+        let mut g = first_grid_point_at_or_after(t0, grid);
+        while g < until {
+            samples.push(PoseSample {
+                t: g,
+                pose: arc_with_heading(start, sin0, cos0, u, to_seconds(g - t0)),
+            });
+            g += grid;
+        }
+        self.pose = arc_with_heading(start, sin0, cos0, u, to_seconds(until - t0));
+        self.t = until;
+    }
+}
+
+/// The first multiple of `grid` at or after `t` (for `t ≥ 0`, `grid > 0`).
+pub fn first_grid_point_at_or_after(t: Nanos, grid: Nanos) -> Nanos {
+    let r = t.rem_euclid(grid);
+    if r == 0 {
+        t
+    } else {
+        t - r + grid
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_cover_the_half_open_interval_on_the_grid() {
+        let mut plant = IdealPlant::new(Pose::new(0.0, 0.0, 0.0));
+        let mut s = Vec::new();
+        plant.hold(Velocity::new(1.0, 0.0), 2_500, 1_000, &mut s);
+        assert_eq!(s.iter().map(|p| p.t).collect::<Vec<_>>(), vec![0, 1_000, 2_000]);
+        s.clear();
+        plant.hold(Velocity::new(1.0, 0.0), 4_000, 1_000, &mut s);
+        assert_eq!(s.iter().map(|p| p.t).collect::<Vec<_>>(), vec![3_000]);
+        assert!((plant.pose().x - 4e-6).abs() < 1e-18);
+        assert_eq!(first_grid_point_at_or_after(0, 7), 0);
+        assert_eq!(first_grid_point_at_or_after(8, 7), 14);
+    }
+}

@@ -1,0 +1,680 @@
+//! Scenario configuration (TOML, unknown keys rejected, every value validated) and the
+//! presets named after the paper.
+
+use crate::kinematics::Pose;
+use crate::plan::{shapes, Plan, Segment};
+use crate::supervisor::{ControllerConfig, Mode};
+use crate::time::{from_seconds, Nanos};
+use crate::trigger::{Rule, TriggerSettings};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// A scenario as written in TOML.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name, shown in reports.
+    pub name: String,
+    /// What the scenario is for.
+    #[serde(default)]
+    pub description: String,
+    /// Length of the run (s).
+    pub horizon_s: f64,
+    /// Plant integration step and period of the continuous rule (s); must divide the horizon.
+    #[serde(default = "default_step")]
+    pub plant_step_s: f64,
+    /// Spacing of the metric grid on which RMS distance is computed (s); must divide the horizon.
+    #[serde(default = "default_step")]
+    pub metric_step_s: f64,
+    /// The robot.
+    pub robot: RobotConfig,
+    /// The reference trajectory.
+    pub reference: ReferenceConfig,
+    /// Laws, gains and supervisor.
+    pub controller: ControllerConfig,
+    /// The triggering rule and its guards.
+    pub trigger: TriggerConfig,
+}
+
+fn default_step() -> f64 {
+    0.001
+}
+
+/// The robot's initial condition.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// Start pose `(x, y, θ)` (m, m, rad).
+    pub start: Pose,
+}
+
+/// Direction of travel on a circle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Direction {
+    /// Counter-clockwise (positive turn rate).
+    CounterClockwise,
+    /// Clockwise.
+    Clockwise,
+}
+
+/// One explicit segment of a `segments` reference.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SegmentConfig {
+    /// Duration (s).
+    pub duration_s: f64,
+    /// Linear velocity (m/s).
+    pub v: f64,
+    /// Angular velocity (rad/s).
+    pub w: f64,
+}
+
+/// The reference trajectory, by shape.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ReferenceConfig {
+    /// A fixed target point.
+    Target {
+        /// The target pose (its heading is not used by the approach law).
+        at: Pose,
+    },
+    /// A straight line.
+    Line {
+        /// Start pose.
+        start: Pose,
+        /// Speed (m/s).
+        speed: f64,
+        /// Duration (s).
+        duration_s: f64,
+    },
+    /// A circle.
+    Circle {
+        /// Start pose (on the circle, heading tangent).
+        start: Pose,
+        /// Radius (m).
+        radius: f64,
+        /// Speed (m/s).
+        speed: f64,
+        /// Direction of travel.
+        direction: Direction,
+        /// Duration (s).
+        duration_s: f64,
+    },
+    /// An eight: a counter-clockwise loop then a clockwise loop of circular arcs.
+    Eight {
+        /// Start pose (the crossing point of the eight).
+        start: Pose,
+        /// Radius of each loop (m).
+        radius: f64,
+        /// Speed (m/s).
+        speed: f64,
+        /// Number of eights.
+        #[serde(default = "one")]
+        laps: u32,
+        /// Arcs per loop (each a plan segment).
+        #[serde(default = "four")]
+        arcs_per_loop: u32,
+    },
+    /// An explicit list of constant-velocity segments.
+    Segments {
+        /// Start pose.
+        start: Pose,
+        /// The segments, in order.
+        segments: Vec<SegmentConfig>,
+    },
+}
+
+fn one() -> u32 {
+    1
+}
+fn four() -> u32 {
+    4
+}
+
+/// Rule names accepted in `trigger.rule`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RuleName {
+    /// Update at every plant step.
+    Continuous,
+    /// Periodic updates every `period_s`.
+    Periodic,
+    /// The Lyapunov rule (9) with `v0`.
+    Lyapunov,
+    /// The measurement-error rule (12) with `threshold`.
+    Error,
+}
+
+/// The triggering rule and its guards, as written in TOML. Each rule reads its own parameter
+/// (`period_s`, `v0` or `threshold`); the others are kept so that switching rules with
+/// `--trigger` needs no edit.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TriggerConfig {
+    /// Which rule.
+    pub rule: RuleName,
+    /// Level `V0` of the Lyapunov rule.
+    #[serde(default = "default_v0")]
+    pub v0: f64,
+    /// Period of the periodic rule (s).
+    #[serde(default = "default_period")]
+    pub period_s: f64,
+    /// Threshold `e_V0` of the measurement-error rule.
+    #[serde(default = "default_threshold")]
+    pub threshold: f64,
+    /// Minimum inter-update time, the Zeno guard (s); off when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_interval_s: Option<f64>,
+    /// Maximum inter-update time, the heartbeat (s); off when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_interval_s: Option<f64>,
+    /// Scan step of self-triggered predictions (s).
+    #[serde(default = "default_step")]
+    pub scan_step_s: f64,
+    /// Resolution of the predicted instants (s); at most 1 µs.
+    #[serde(default = "default_resolution")]
+    pub resolution_s: f64,
+    /// A run with more updates than this stops with an error (Zeno protection).
+    #[serde(default = "default_max_updates")]
+    pub max_updates: u64,
+}
+
+fn default_v0() -> f64 {
+    0.01
+}
+fn default_period() -> f64 {
+    0.1
+}
+fn default_threshold() -> f64 {
+    0.25
+}
+fn default_resolution() -> f64 {
+    1e-6
+}
+fn default_max_updates() -> u64 {
+    10_000_000
+}
+
+/// A scenario that failed to load.
+#[derive(Debug, Error, PartialEq)]
+pub enum ScenarioError {
+    /// Not valid TOML, or an unknown or ill-typed key.
+    #[error("scenario is not valid: {0}")]
+    Parse(String),
+    /// A value that breaks a rule.
+    #[error("invalid value for `{key}`: {rule}")]
+    Invalid {
+        /// Dotted path of the offending key.
+        key: String,
+        /// The rule it broke, with the value found.
+        rule: String,
+    },
+    /// No preset of that name.
+    #[error("unknown preset `{0}` (known: {known})", known = PRESET_NAMES.join(", "))]
+    UnknownPreset(String),
+    /// A `--trigger` argument that does not parse.
+    #[error(
+        "invalid trigger `{0}`: expected lyapunov[:V0], periodic:SECONDS, error:THRESHOLD or continuous"
+    )]
+    Trigger(String),
+}
+
+fn invalid(key: &str, rule: impl Into<String>) -> ScenarioError {
+    ScenarioError::Invalid {
+        key: key.to_string(),
+        rule: rule.into(),
+    }
+}
+
+/// A validated scenario in the units the core computes in.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunSpec {
+    /// Scenario name.
+    pub name: String,
+    /// Robot start pose.
+    pub start: Pose,
+    /// The reference plan.
+    pub plan: Plan,
+    /// Controller parameters.
+    pub controller: ControllerConfig,
+    /// Trigger settings, horizon included.
+    pub trigger: TriggerSettings,
+    /// Metric grid spacing (ns).
+    pub metric_step: Nanos,
+    /// Update limit (Zeno protection).
+    pub max_updates: u64,
+}
+
+struct Check;
+
+impl Check {
+    fn finite(key: &str, v: f64) -> Result<f64, ScenarioError> {
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(invalid(key, format!("must be a finite number (got {v})")))
+        }
+    }
+    fn positive(key: &str, v: f64) -> Result<f64, ScenarioError> {
+        Self::finite(key, v)?;
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(invalid(key, format!("must be > 0 (got {v})")))
+        }
+    }
+    fn non_negative(key: &str, v: f64) -> Result<f64, ScenarioError> {
+        Self::finite(key, v)?;
+        if v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(invalid(key, format!("must be >= 0 (got {v})")))
+        }
+    }
+    fn duration(key: &str, seconds: f64) -> Result<Nanos, ScenarioError> {
+        Self::positive(key, seconds)?;
+        match from_seconds(seconds) {
+            Some(ns) if ns > 0 => Ok(ns),
+            _ => Err(invalid(
+                key,
+                format!("must be a duration between 1 ns and 292 years (got {seconds} s)"),
+            )),
+        }
+    }
+    fn pose(key: &str, p: Pose) -> Result<Pose, ScenarioError> {
+        Self::finite(&format!("{key}.x"), p.x)?;
+        Self::finite(&format!("{key}.y"), p.y)?;
+        Self::finite(&format!("{key}.theta"), p.theta)?;
+        Ok(p)
+    }
+}
+
+impl Scenario {
+    /// Parses a scenario from TOML text and validates it.
+    pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
+        let s: Scenario =
+            toml::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string().trim().to_string()))?;
+        s.compile()?;
+        Ok(s)
+    }
+
+    /// The scenario as TOML, ready to edit and load back.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// The trigger rule as the core uses it (validated).
+    pub fn rule(&self) -> Result<Rule, ScenarioError> {
+        let t = &self.trigger;
+        Ok(match t.rule {
+            RuleName::Continuous => Rule::Continuous,
+            RuleName::Periodic => Rule::Periodic {
+                period: Check::duration("trigger.period_s", t.period_s)?,
+            },
+            RuleName::Lyapunov => Rule::Lyapunov {
+                v0: Check::positive("trigger.v0", t.v0)?,
+            },
+            RuleName::Error => Rule::MeasurementError {
+                threshold: Check::positive("trigger.threshold", t.threshold)?,
+            },
+        })
+    }
+
+    /// Replaces the rule from a `--trigger` argument: `lyapunov[:V0]`, `periodic:SECONDS`,
+    /// `error:THRESHOLD` or `continuous`.
+    pub fn with_trigger(mut self, spec: &str) -> Result<Self, ScenarioError> {
+        let bad = || ScenarioError::Trigger(spec.to_string());
+        let (name, arg) = match spec.split_once(':') {
+            Some((n, a)) => (n, Some(a)),
+            None => (spec, None),
+        };
+        let number = |a: Option<&str>| -> Result<f64, ScenarioError> {
+            a.ok_or_else(bad)?.trim().parse::<f64>().map_err(|_| bad())
+        };
+        match name.trim() {
+            "continuous" if arg.is_none() => self.trigger.rule = RuleName::Continuous,
+            "periodic" => {
+                self.trigger.rule = RuleName::Periodic;
+                self.trigger.period_s = number(arg)?;
+            }
+            "lyapunov" => {
+                self.trigger.rule = RuleName::Lyapunov;
+                if arg.is_some() {
+                    self.trigger.v0 = number(arg)?;
+                }
+            }
+            "error" => {
+                self.trigger.rule = RuleName::Error;
+                self.trigger.threshold = number(arg)?;
+            }
+            _ => return Err(bad()),
+        }
+        self.compile()?;
+        Ok(self)
+    }
+
+    /// Validates every value and converts to the core's units.
+    pub fn compile(&self) -> Result<RunSpec, ScenarioError> {
+        if self.name.trim().is_empty() {
+            return Err(invalid("name", "must not be empty"));
+        }
+        let horizon = Check::duration("horizon_s", self.horizon_s)?;
+        let plant_step = Check::duration("plant_step_s", self.plant_step_s)?;
+        if horizon % plant_step != 0 {
+            return Err(invalid(
+                "plant_step_s",
+                format!(
+                    "must divide horizon_s = {} s (got {} s)",
+                    self.horizon_s, self.plant_step_s
+                ),
+            ));
+        }
+        let metric_step = Check::duration("metric_step_s", self.metric_step_s)?;
+        if horizon % metric_step != 0 {
+            return Err(invalid(
+                "metric_step_s",
+                format!(
+                    "must divide horizon_s = {} s (got {} s)",
+                    self.horizon_s, self.metric_step_s
+                ),
+            ));
+        }
+        let start = Check::pose("robot.start", self.robot.start)?;
+        let plan = self.reference.plan()?;
+
+        let c = &self.controller;
+        Check::positive("controller.approach.lambda", c.approach.lambda)?;
+        Check::positive("controller.approach.k_v1", c.approach.k_v1)?;
+        Check::positive("controller.approach.k_w1", c.approach.k_w1)?;
+        Check::positive("controller.tracking.k_v2", c.tracking.k_v2)?;
+        Check::positive("controller.tracking.k_w2", c.tracking.k_w2)?;
+        Check::positive("controller.switch_distance_m", c.switch_distance_m)?;
+        Check::non_negative("controller.arrival_tolerance_m", c.arrival_tolerance_m)?;
+        if c.mode == Mode::Supervised && c.arrival_tolerance_m >= c.switch_distance_m {
+            return Err(invalid(
+                "controller.arrival_tolerance_m",
+                "must be smaller than controller.switch_distance_m",
+            ));
+        }
+
+        let t = &self.trigger;
+        let rule = self.rule()?;
+        let min_interval = t
+            .min_interval_s
+            .map(|v| Check::duration("trigger.min_interval_s", v))
+            .transpose()?;
+        let max_interval = t
+            .max_interval_s
+            .map(|v| Check::duration("trigger.max_interval_s", v))
+            .transpose()?;
+        if let (Some(lo), Some(hi)) = (min_interval, max_interval) {
+            if lo > hi {
+                return Err(invalid(
+                    "trigger.min_interval_s",
+                    "must not exceed trigger.max_interval_s",
+                ));
+            }
+        }
+        let scan_step = Check::duration("trigger.scan_step_s", t.scan_step_s)?;
+        let resolution = Check::duration("trigger.resolution_s", t.resolution_s)?;
+        if resolution > 1_000 {
+            return Err(invalid(
+                "trigger.resolution_s",
+                format!("must be at most 1e-6 s (got {} s)", t.resolution_s),
+            ));
+        }
+        if resolution > scan_step {
+            return Err(invalid(
+                "trigger.resolution_s",
+                "must not exceed trigger.scan_step_s",
+            ));
+        }
+        if t.max_updates == 0 {
+            return Err(invalid("trigger.max_updates", "must be >= 1"));
+        }
+        Ok(RunSpec {
+            name: self.name.clone(),
+            start,
+            plan,
+            controller: *c,
+            trigger: TriggerSettings {
+                rule,
+                plant_step,
+                min_interval,
+                max_interval,
+                scan_step,
+                resolution,
+                horizon,
+            },
+            metric_step,
+            max_updates: t.max_updates,
+        })
+    }
+}
+
+impl ReferenceConfig {
+    /// The plan this reference describes (validated).
+    pub fn plan(&self) -> Result<Plan, ScenarioError> {
+        Ok(match self {
+            ReferenceConfig::Target { at } => Plan::fixed(Check::pose("reference.at", *at)?),
+            ReferenceConfig::Line {
+                start,
+                speed,
+                duration_s,
+            } => {
+                Check::duration("reference.duration_s", *duration_s)?;
+                shapes::line(
+                    Check::pose("reference.start", *start)?,
+                    Check::finite("reference.speed", *speed)?,
+                    *duration_s,
+                )
+            }
+            ReferenceConfig::Circle {
+                start,
+                radius,
+                speed,
+                direction,
+                duration_s,
+            } => {
+                Check::duration("reference.duration_s", *duration_s)?;
+                shapes::circle(
+                    Check::pose("reference.start", *start)?,
+                    Check::positive("reference.radius", *radius)?,
+                    Check::finite("reference.speed", *speed)?,
+                    *direction == Direction::CounterClockwise,
+                    *duration_s,
+                )
+            }
+            ReferenceConfig::Eight {
+                start,
+                radius,
+                speed,
+                laps,
+                arcs_per_loop,
+            } => {
+                if *laps == 0 {
+                    return Err(invalid("reference.laps", "must be >= 1"));
+                }
+                if *arcs_per_loop == 0 || *arcs_per_loop > 10_000 {
+                    return Err(invalid(
+                        "reference.arcs_per_loop",
+                        format!("must be between 1 and 10000 (got {arcs_per_loop})"),
+                    ));
+                }
+                shapes::eight(
+                    Check::pose("reference.start", *start)?,
+                    Check::positive("reference.radius", *radius)?,
+                    Check::positive("reference.speed", *speed)?,
+                    *laps,
+                    *arcs_per_loop,
+                )
+            }
+            ReferenceConfig::Segments { start, segments } => {
+                let mut out = Vec::with_capacity(segments.len());
+                for (i, s) in segments.iter().enumerate() {
+                    let duration =
+                        Check::duration(&format!("reference.segments[{i}].duration_s"), s.duration_s)?;
+                    let v = Check::finite(&format!("reference.segments[{i}].v"), s.v)?;
+                    let w = Check::finite(&format!("reference.segments[{i}].w"), s.w)?;
+                    out.push(Segment {
+                        duration,
+                        velocity: crate::kinematics::Velocity::new(v, w),
+                    });
+                }
+                Plan::new(Check::pose("reference.start", *start)?, out)
+            }
+        })
+    }
+}
+
+/// Names of the built-in presets.
+pub const PRESET_NAMES: [&str; 3] = ["paper-reach", "paper-track", "paper-experiment"];
+
+/// A built-in preset by name.
+pub fn preset(name: &str) -> Result<Scenario, ScenarioError> {
+    use crate::laws::{ApproachGains, TrackingGains};
+    use std::f64::consts::PI;
+    let trigger = TriggerConfig {
+        rule: RuleName::Lyapunov,
+        v0: 0.01,
+        period_s: 0.1,
+        threshold: 0.25,
+        min_interval_s: None,
+        max_interval_s: None,
+        scan_step_s: 0.001,
+        resolution_s: 1e-6,
+        max_updates: default_max_updates(),
+    };
+    let paper_approach = ApproachGains {
+        lambda: 0.01,
+        k_v1: 0.1,
+        k_w1: 0.1,
+    };
+    let paper_tracking = TrackingGains { k_v2: 0.8, k_w2: 0.1 };
+    let base = |name: &str, description: &str, horizon_s, start, reference, controller| Scenario {
+        name: name.to_string(),
+        description: description.to_string(),
+        horizon_s,
+        plant_step_s: 0.001,
+        metric_step_s: 0.001,
+        robot: RobotConfig { start },
+        reference,
+        controller,
+        trigger,
+    };
+    match name {
+        "paper-reach" => Ok(base(
+            "paper-reach",
+            "Section 5.1: reach the origin from (-10, 0, pi); Fig. 3 and 4",
+            80.0,
+            Pose::new(-10.0, 0.0, PI),
+            ReferenceConfig::Target { at: Pose::new(0.0, 0.0, 0.0) },
+            ControllerConfig {
+                mode: Mode::Approach,
+                approach: paper_approach,
+                tracking: paper_tracking,
+                switch_distance_m: 1.0,
+                arrival_tolerance_m: 0.01,
+            },
+        )),
+        "paper-track" => Ok(base(
+            "paper-track",
+            "Section 5.2: track a counter-clockwise circle of radius 2 m about the origin from (0, 2, pi) at 0.2 m/s; robot from (0.1, 3, -pi/2); Fig. 5 and 6",
+            80.0,
+            Pose::new(0.1, 3.0, -PI / 2.0),
+            ReferenceConfig::Circle {
+                start: Pose::new(0.0, 2.0, PI),
+                radius: 2.0,
+                speed: 0.2,
+                direction: Direction::CounterClockwise,
+                duration_s: 80.0,
+            },
+            ControllerConfig {
+                mode: Mode::Track,
+                approach: paper_approach,
+                tracking: paper_tracking,
+                switch_distance_m: 1.0,
+                arrival_tolerance_m: 0.01,
+            },
+        )),
+        "paper-experiment" => Ok(base(
+            "paper-experiment",
+            "Section 6: start 25 m from the path, approach, switch to tracking at 1 m, then an eight of two 2 m loops at 0.3 m/s; 72 s; Table 3 and Fig. 9-11",
+            72.0,
+            Pose::new(-20.0, -15.0, PI / 2.0),
+            ReferenceConfig::Eight {
+                start: Pose::new(0.0, 0.0, 0.0),
+                radius: 2.0,
+                speed: 0.3,
+                laps: 1,
+                arcs_per_loop: 4,
+            },
+            ControllerConfig {
+                mode: Mode::Supervised,
+                approach: ApproachGains { lambda: 0.01, k_v1: 0.2, k_w1: 0.5 },
+                tracking: paper_tracking,
+                switch_distance_m: 1.0,
+                arrival_tolerance_m: 0.01,
+            },
+        )),
+        other => Err(ScenarioError::UnknownPreset(other.to_string())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_compile_and_round_trip_through_toml() {
+        for name in PRESET_NAMES {
+            let s = preset(name).unwrap();
+            s.compile().unwrap();
+            let back = Scenario::from_toml(&s.to_toml()).unwrap();
+            assert_eq!(back, s, "{name}");
+        }
+        assert!(matches!(preset("nope"), Err(ScenarioError::UnknownPreset(_))));
+    }
+
+    #[test]
+    fn unknown_keys_are_rejected_with_their_name() {
+        let mut text = preset("paper-reach").unwrap().to_toml();
+        text = text.replace("[trigger]", "[trigger]\nbogus_key = 1");
+        match Scenario::from_toml(&text) {
+            Err(ScenarioError::Parse(msg)) => assert!(msg.contains("bogus_key"), "{msg}"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn trigger_argument_parsing() {
+        let s = preset("paper-reach").unwrap();
+        assert_eq!(
+            s.clone().with_trigger("periodic:0.1").unwrap().rule().unwrap(),
+            Rule::Periodic { period: 100_000_000 }
+        );
+        assert_eq!(
+            s.clone().with_trigger("lyapunov:0.5").unwrap().rule().unwrap(),
+            Rule::Lyapunov { v0: 0.5 }
+        );
+        assert_eq!(
+            s.clone().with_trigger("error:0.25").unwrap().rule().unwrap(),
+            Rule::MeasurementError { threshold: 0.25 }
+        );
+        assert_eq!(
+            s.clone().with_trigger("continuous").unwrap().rule().unwrap(),
+            Rule::Continuous
+        );
+        for bad in ["periodic", "periodic:x", "sometimes", "error:", "continuous:3"] {
+            assert!(
+                matches!(s.clone().with_trigger(bad), Err(ScenarioError::Trigger(_))),
+                "{bad}"
+            );
+        }
+        assert!(matches!(
+            s.with_trigger("periodic:-1"),
+            Err(ScenarioError::Invalid { .. })
+        ));
+    }
+}

@@ -1,0 +1,297 @@
+//! The controller's logic: the approach/tracking supervisor of Section 6 around the two laws.
+
+use crate::kinematics::{Pose, Velocity};
+use crate::laws::{
+    approach_control, approach_lyapunov, approach_lyapunov_rate, error_coords, tracking_control,
+    tracking_lyapunov_and_rate, ApproachGains, ReferenceState, TrackingGains,
+};
+use crate::plan::Plan;
+use crate::time::Nanos;
+use serde::{Deserialize, Serialize};
+
+/// Which laws a run uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// Approach the reference's start point only (Section 5.1).
+    Approach,
+    /// Track the reference from t = 0 (Section 5.2).
+    Track,
+    /// Approach while farther than the switch distance from the path's start, then track;
+    /// the reference's clock starts at the switch (Section 6).
+    Supervised,
+}
+
+/// The phase of a run, i.e. which law is active.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Phase {
+    /// The approach law (eqs. 20–21) towards the path's start.
+    Approaching,
+    /// The tracking law (eqs. 25–28).
+    Tracking,
+}
+
+impl Phase {
+    /// A small integer for wire formats: 0 approaching, 1 tracking.
+    pub fn code(self) -> u8 {
+        match self {
+            Phase::Approaching => 0,
+            Phase::Tracking => 1,
+        }
+    }
+
+    /// The phase of a wire code, if valid.
+    pub fn from_code(code: u8) -> Option<Self> {
+        match code {
+            0 => Some(Phase::Approaching),
+            1 => Some(Phase::Tracking),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name, as in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Approaching => "approaching",
+            Phase::Tracking => "tracking",
+        }
+    }
+}
+
+/// Parameters of the controller: mode, gains and distances.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    /// Which laws are used.
+    pub mode: Mode,
+    /// Gains of the approach law.
+    pub approach: ApproachGains,
+    /// Gains of the tracking law.
+    pub tracking: TrackingGains,
+    /// Distance from the path's start below which the supervisor switches to tracking (m).
+    #[serde(default = "default_switch_distance")]
+    pub switch_distance_m: f64,
+    /// Arrival tolerance of the approach law (m): inside it α := 0 and the robot is stopped.
+    #[serde(default = "default_arrival_tolerance")]
+    pub arrival_tolerance_m: f64,
+}
+
+fn default_switch_distance() -> f64 {
+    1.0
+}
+fn default_arrival_tolerance() -> f64 {
+    0.01
+}
+
+/// Where the reference is, for a phase: the context a prediction needs besides the plan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PhaseContext {
+    /// The active phase.
+    pub phase: Phase,
+    /// Run time at which the reference's clock reads 0 (the switch time; 0 in track mode).
+    pub reference_epoch: Nanos,
+}
+
+impl PhaseContext {
+    /// The reference state at run time `t` for this phase: the fixed path start while
+    /// approaching, the moving reference while tracking.
+    #[inline]
+    pub fn reference(&self, plan: &Plan, t: Nanos) -> ReferenceState {
+        match self.phase {
+            Phase::Approaching => ReferenceState {
+                pose: plan.start(),
+                velocity: Velocity::ZERO,
+            },
+            Phase::Tracking => plan.state_at(t - self.reference_epoch),
+        }
+    }
+}
+
+/// V and its held-input rate for `robot` under `u` in `ctx` at run time `t`.
+#[inline]
+pub fn lyapunov_and_rate(
+    cfg: &ControllerConfig,
+    plan: &Plan,
+    ctx: PhaseContext,
+    t: Nanos,
+    robot: Pose,
+    u: Velocity,
+) -> (f64, f64) {
+    let reference = ctx.reference(plan, t);
+    lyapunov_and_rate_at(cfg, ctx.phase, robot, &reference, u)
+}
+
+/// V and its held-input rate given the reference state already evaluated.
+#[inline]
+pub fn lyapunov_and_rate_at(
+    cfg: &ControllerConfig,
+    phase: Phase,
+    robot: Pose,
+    reference: &ReferenceState,
+    u: Velocity,
+) -> (f64, f64) {
+    match phase {
+        Phase::Approaching => {
+            let e = error_coords(robot, reference.pose, cfg.arrival_tolerance_m);
+            (
+                approach_lyapunov(&cfg.approach, e),
+                approach_lyapunov_rate(&cfg.approach, e, u),
+            )
+        }
+        Phase::Tracking => tracking_lyapunov_and_rate(&cfg.tracking, robot, reference, u),
+    }
+}
+
+/// The control law `K(ξ)` of a phase, for `robot` and an evaluated reference.
+#[inline]
+pub fn control_law(
+    cfg: &ControllerConfig,
+    phase: Phase,
+    robot: Pose,
+    reference: &ReferenceState,
+) -> Velocity {
+    match phase {
+        Phase::Approaching => {
+            let e = error_coords(robot, reference.pose, cfg.arrival_tolerance_m);
+            approach_control(&cfg.approach, e, cfg.arrival_tolerance_m)
+        }
+        Phase::Tracking => tracking_control(&cfg.tracking, robot, reference),
+    }
+}
+
+/// What the controller decides at one update.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControlDecision {
+    /// The velocity command `u_k`.
+    pub u: Velocity,
+    /// The phase whose law produced it.
+    pub phase: Phase,
+    /// The context the scheduler predicts in.
+    pub context: PhaseContext,
+    /// True when the approach law told the robot to stop (arrival).
+    pub stopped: bool,
+    /// V at the update.
+    pub lyapunov: f64,
+    /// V̇ at the update, along the motion under `u_k`.
+    pub lyapunov_rate: f64,
+    /// The run time of the switch to tracking, once it happened (supervised mode only).
+    pub switch_time: Option<Nanos>,
+}
+
+/// The controller's state across updates: which phase it is in and when it switched.
+#[derive(Clone, Debug)]
+pub struct Supervisor {
+    cfg: ControllerConfig,
+    phase: Phase,
+    switch_time: Option<Nanos>,
+}
+
+impl Supervisor {
+    /// A supervisor at the start of a run.
+    pub fn new(cfg: ControllerConfig) -> Self {
+        let phase = match cfg.mode {
+            Mode::Approach | Mode::Supervised => Phase::Approaching,
+            Mode::Track => Phase::Tracking,
+        };
+        Self {
+            cfg,
+            phase,
+            switch_time: None,
+        }
+    }
+
+    /// The active phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The context of the active phase.
+    pub fn context(&self) -> PhaseContext {
+        PhaseContext {
+            phase: self.phase,
+            reference_epoch: self.switch_time.unwrap_or(0),
+        }
+    }
+
+    /// The update at run time `t` with the measured pose: switch if due, then apply the law.
+    pub fn decide(&mut self, t: Nanos, measured: Pose, plan: &Plan) -> ControlDecision {
+        if self.cfg.mode == Mode::Supervised && self.phase == Phase::Approaching {
+            let start = plan.start();
+            let d = (start.x - measured.x).hypot(start.y - measured.y);
+            // One switch per run: once tracking, the supervisor never goes back.
+            if d <= self.cfg.switch_distance_m {
+                self.phase = Phase::Tracking;
+                self.switch_time = Some(t);
+            }
+        }
+        let context = self.context();
+        let reference = context.reference(plan, t);
+        let u = control_law(&self.cfg, self.phase, measured, &reference);
+        let (lyapunov, lyapunov_rate) = lyapunov_and_rate_at(&self.cfg, self.phase, measured, &reference, u);
+        ControlDecision {
+            u,
+            phase: self.phase,
+            context,
+            stopped: self.phase == Phase::Approaching && u == Velocity::ZERO,
+            lyapunov,
+            lyapunov_rate,
+            switch_time: self.switch_time,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::shapes;
+
+    fn cfg(mode: Mode) -> ControllerConfig {
+        ControllerConfig {
+            mode,
+            approach: ApproachGains {
+                lambda: 0.01,
+                k_v1: 0.1,
+                k_w1: 0.1,
+            },
+            tracking: TrackingGains { k_v2: 0.8, k_w2: 0.1 },
+            switch_distance_m: 1.0,
+            arrival_tolerance_m: 0.01,
+        }
+    }
+
+    #[test]
+    fn supervisor_switches_once_inside_the_switch_distance() {
+        let plan = shapes::line(Pose::new(0.0, 0.0, 0.0), 0.5, 10.0);
+        let mut s = Supervisor::new(cfg(Mode::Supervised));
+        let far = s.decide(0, Pose::new(-5.0, 0.0, 0.0), &plan);
+        assert_eq!(far.phase, Phase::Approaching);
+        assert_eq!(far.switch_time, None);
+        let near = s.decide(7, Pose::new(-0.9, 0.0, 0.0), &plan);
+        assert_eq!(near.phase, Phase::Tracking);
+        assert_eq!(near.switch_time, Some(7));
+        // Far again: still tracking, switch time unchanged.
+        let later = s.decide(9, Pose::new(-5.0, 0.0, 0.0), &plan);
+        assert_eq!(later.phase, Phase::Tracking);
+        assert_eq!(later.switch_time, Some(7));
+        assert_eq!(later.context.reference_epoch, 7);
+    }
+
+    #[test]
+    fn track_mode_starts_tracking_with_reference_clock_at_zero() {
+        let plan = shapes::line(Pose::new(0.0, 0.0, 0.0), 0.5, 10.0);
+        let mut s = Supervisor::new(cfg(Mode::Track));
+        let d = s.decide(0, Pose::new(-5.0, 0.0, 0.0), &plan);
+        assert_eq!(d.phase, Phase::Tracking);
+        assert_eq!(d.switch_time, None);
+        assert!(d.lyapunov_rate < 0.0);
+    }
+
+    #[test]
+    fn phase_codes_round_trip() {
+        for p in [Phase::Approaching, Phase::Tracking] {
+            assert_eq!(Phase::from_code(p.code()), Some(p));
+        }
+        assert_eq!(Phase::from_code(7), None);
+    }
+}
