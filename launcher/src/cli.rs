@@ -27,6 +27,20 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Start the five services as separate processes over iceoryx2, run the scenario, and
+    /// print the report with the channel accounting; writes trace.mcap and summary.json.
+    Run(crate::run::RunArgs),
+    /// Recompute a run's summary from its MCAP trace alone.
+    Report {
+        /// The trace (trace.mcap of a run).
+        trace: std::path::PathBuf,
+        /// Print JSON (the same object as the run's summary.json).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run one service of the system (started by `stc run`; rarely run by hand).
+    #[command(hide = true)]
+    Service(crate::services_cli::ServiceCommand),
     /// List the built-in scenarios, or print one as TOML.
     Presets {
         /// Print this preset as TOML, ready to edit and pass back with --scenario.
@@ -51,6 +65,41 @@ pub fn run(cli: Cli) -> Result<(), CommandError> {
             }
             Ok(())
         }
+        Command::Run(args) => {
+            let summary = crate::run::run(&args)?;
+            if args.json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&summary).map_err(anyhow::Error::from)?
+                );
+            } else {
+                let out = args.out.clone().unwrap_or_default();
+                print!("{}", crate::run::format_summary(&summary, &out));
+            }
+            Ok(())
+        }
+        Command::Report { trace, json } => {
+            if !trace.is_file() {
+                return Err(CommandError::Input(format!(
+                    "no trace file at {}",
+                    trace.display()
+                )));
+            }
+            let summary = stc_monitor::replay::summary_from_trace(&trace)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&summary).map_err(anyhow::Error::from)?
+                );
+            } else {
+                print!(
+                    "{}",
+                    crate::run::format_summary(&summary, trace.parent().unwrap_or(std::path::Path::new(".")))
+                );
+            }
+            Ok(())
+        }
+        Command::Service(cmd) => crate::services_cli::run(cmd),
         Command::Presets { show: Some(name) } => {
             print!("{}", preset(&name)?.to_toml());
             Ok(())

@@ -7,6 +7,9 @@
 
 pub mod cli;
 pub mod input;
+pub mod run;
+pub mod services_cli;
+pub mod supervise;
 
 pub use stc_core;
 

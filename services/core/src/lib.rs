@@ -18,6 +18,7 @@ pub mod scenario;
 pub mod simulate;
 pub mod supervisor;
 pub mod time;
+pub mod traced;
 pub mod trigger;
 
 pub use kinematics::{Pose, Velocity};
@@ -27,4 +28,5 @@ pub use scenario::{preset, RunSpec, Scenario, ScenarioError, PRESET_NAMES};
 pub use simulate::{simulate, SimulationError};
 pub use supervisor::{ControlDecision, Phase, PhaseContext, Supervisor};
 pub use time::Nanos;
+pub use traced::{simulate_traced, RunTrace};
 pub use trigger::{predict_next, Prediction, Rule, TriggerReason, TriggerSettings};

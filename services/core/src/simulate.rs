@@ -1,11 +1,8 @@
 //! The reference simulator: the whole loop in one process, stepping exactly as the services
 //! do — at each update compute `u_k`, predict `t_{k+1}`, advance the plant to it.
 
-use crate::plant::{IdealPlant, PoseSample};
-use crate::report::{RunRecorder, RunReport, UpdateRecord};
+use crate::report::RunReport;
 use crate::scenario::RunSpec;
-use crate::supervisor::Supervisor;
-use crate::trigger::predict_next;
 use thiserror::Error;
 
 /// Why a simulation could not complete.
@@ -26,47 +23,9 @@ pub enum SimulationError {
 }
 
 /// Runs a compiled scenario to its horizon and reports it.
+///
+/// The stepping loop is [`crate::traced::simulate_observed`], here with no observer; use
+/// [`crate::simulate_traced`] for the per-update and per-sample trace of the same run.
 pub fn simulate(spec: &RunSpec) -> Result<RunReport, SimulationError> {
-    let mut plant = IdealPlant::new(spec.start);
-    let mut supervisor = Supervisor::new(spec.controller);
-    let mut recorder = RunRecorder::new(&spec.name, spec.trigger.rule.label(), spec.trigger.horizon);
-    let mut samples: Vec<PoseSample> = Vec::new();
-    let mut t = 0;
-    loop {
-        if recorder.updates().len() as u64 >= spec.max_updates {
-            return Err(SimulationError::TooManyUpdates {
-                limit: spec.max_updates,
-                at_s: crate::time::to_seconds(t),
-            });
-        }
-        let measured = plant.pose();
-        let decision = supervisor.decide(t, measured, &spec.plan);
-        let prediction = predict_next(
-            &spec.trigger,
-            &spec.controller,
-            &spec.plan,
-            decision.context,
-            t,
-            measured,
-            decision.u,
-        );
-        recorder.record_update(UpdateRecord {
-            t,
-            phase: decision.phase,
-            u: decision.u,
-            lyapunov: decision.lyapunov,
-            lyapunov_rate: decision.lyapunov_rate,
-            next: prediction.next,
-            reason: prediction.reason,
-            switch_time: decision.switch_time,
-        });
-        samples.clear();
-        plant.hold(decision.u, prediction.next, spec.metric_step, &mut samples);
-        recorder.record_ground_truth(&spec.plan, decision.context, &samples);
-        if prediction.next >= spec.trigger.horizon {
-            break;
-        }
-        t = prediction.next;
-    }
-    Ok(recorder.finish())
+    crate::traced::simulate_observed(spec, &mut ())
 }

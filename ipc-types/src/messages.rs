@@ -1,0 +1,483 @@
+//! The wire types: every message exchanged between the services.
+//!
+//! All types are `#[repr(C)]`, `Copy`, fixed size and self-contained (no pointers), so they can
+//! live in iceoryx2 shared memory. Variable-length data (plans, ground truth) is a slice of a
+//! fixed-size element with a fixed-size iceoryx2 *user header*.
+//!
+//! Every message, and every user header, starts with a [`Header`].
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::topic::TopicId;
+
+/// The common first field of every message and user header.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("stc.Header.v1")]
+pub struct Header {
+    /// Run time (ns since the start of the run) at which the message was produced.
+    pub t_ns: i64,
+    /// The publisher's sequence number: 1 for its first message, then +1 per message.
+    /// Set by the runtime's publishers; a gap proves a loss.
+    pub seq: u64,
+}
+
+impl Header {
+    /// A header at run time `t_ns`; `seq` is left 0 for the publisher to fill in.
+    pub const fn at(t_ns: i64) -> Self {
+        Self { t_ns, seq: 0 }
+    }
+}
+
+/// A message with a fixed-size payload, sent on exactly one topic.
+pub trait FixedMessage: Copy + core::fmt::Debug + ZeroCopySend + 'static {
+    /// The topic on which this message travels.
+    const TOPIC: TopicId;
+    /// The common header.
+    fn header(&self) -> &Header;
+    /// The common header, mutable (the publisher sets `seq`).
+    fn header_mut(&mut self) -> &mut Header;
+    /// True if every floating-point field is finite (no NaN, no ±inf).
+    fn is_finite(&self) -> bool {
+        true
+    }
+}
+
+/// The user header of a slice message: names the slice's element type and its topic.
+pub trait SliceHeader: Copy + Default + core::fmt::Debug + ZeroCopySend + 'static {
+    /// The element type of the slice that follows this header.
+    type Element: Copy + core::fmt::Debug + ZeroCopySend + 'static;
+    /// The topic on which this message travels.
+    const TOPIC: TopicId;
+    /// The common header.
+    fn header(&self) -> &Header;
+    /// The common header, mutable (the publisher sets `seq`).
+    fn header_mut(&mut self) -> &mut Header;
+    /// True if every floating-point field of the header is finite.
+    fn is_finite(&self) -> bool {
+        true
+    }
+    /// True if every floating-point field of one element is finite.
+    fn element_is_finite(element: &Self::Element) -> bool;
+}
+
+fn all_finite(values: &[f64]) -> bool {
+    values.iter().all(|v| v.is_finite())
+}
+
+macro_rules! fixed_message {
+    ($ty:ty, $topic:expr, |$s:ident| $finite:expr) => {
+        impl FixedMessage for $ty {
+            const TOPIC: TopicId = $topic;
+            fn header(&self) -> &Header {
+                &self.header
+            }
+            fn header_mut(&mut self) -> &mut Header {
+                &mut self.header
+            }
+            fn is_finite(&self) -> bool {
+                let $s = self;
+                $finite
+            }
+        }
+        impl $ty {
+            /// True if every floating-point field is finite (no NaN, no ±inf).
+            pub fn is_finite(&self) -> bool {
+                <Self as FixedMessage>::is_finite(self)
+            }
+        }
+    };
+}
+
+/// Uplink, robot → remote centre: the pose sampled at an update instant.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("stc.Measurement.v1")]
+pub struct Measurement {
+    /// Common header.
+    pub header: Header,
+    /// Run time (ns) at which the pose was sampled.
+    pub sample_time_ns: i64,
+    /// Position x (m).
+    pub x: f64,
+    /// Position y (m).
+    pub y: f64,
+    /// Heading (rad).
+    pub theta: f64,
+    /// Index of the update this sample belongs to (0 = the initial sample).
+    pub update_index: u64,
+}
+fixed_message!(Measurement, TopicId::Measurement, |m| all_finite(&[
+    m.x, m.y, m.theta
+]));
+
+/// Downlink, scheduler → robot: the control to apply until the next update, and when to
+/// sample next.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("stc.Command.v1")]
+pub struct Command {
+    /// Common header.
+    pub header: Header,
+    /// Index of the update this command answers.
+    pub update_index: u64,
+    /// Linear velocity (m/s).
+    pub v: f64,
+    /// Angular velocity (rad/s).
+    pub w: f64,
+    /// Run time (ns) of the update instant `t_k` this command was computed for.
+    pub t_k_ns: i64,
+    /// Run time (ns) at which the robot must sample and send its next measurement.
+    pub t_next_ns: i64,
+    /// Run time (ns) from which the robot applies `v`, `w`.
+    pub apply_from_ns: i64,
+}
+fixed_message!(Command, TopicId::Command, |m| all_finite(&[m.v, m.w]));
+
+/// Scheduler → controller: compute the control for this sampled pose.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("stc.Wake.v1")]
+pub struct Wake {
+    /// Common header.
+    pub header: Header,
+    /// Index of the update.
+    pub update_index: u64,
+    /// Run time (ns) at which the pose was sampled.
+    pub sample_time_ns: i64,
+    /// Position x (m).
+    pub x: f64,
+    /// Position y (m).
+    pub y: f64,
+    /// Heading (rad).
+    pub theta: f64,
+}
+fixed_message!(Wake, TopicId::Wake, |m| all_finite(&[m.x, m.y, m.theta]));
+
+/// Controller → scheduler: the control law's output for one update.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("stc.ControlOutput.v1")]
+pub struct ControlOutput {
+    /// Common header.
+    pub header: Header,
+    /// Index of the update.
+    pub update_index: u64,
+    /// Linear velocity (m/s).
+    pub v: f64,
+    /// Angular velocity (rad/s).
+    pub w: f64,
+    /// Lyapunov function value at the sampled pose.
+    pub lyapunov: f64,
+    /// Time derivative of the Lyapunov function at the sampled pose.
+    pub lyapunov_rate: f64,
+    /// Active law: 0 approaching, 1 tracking (wire code of `stc_core::supervisor::Phase`).
+    pub phase: u8,
+    /// 1 if the robot has arrived and is stopped, else 0.
+    pub stopped: u8,
+    /// 1 if the approach → tracking switch has happened (then `switch_time_ns` is valid).
+    pub has_switch: u8,
+    /// Run time (ns) of the approach → tracking switch, valid when `has_switch == 1`.
+    pub switch_time_ns: i64,
+    /// Run time (ns) at which the reference trajectory's clock starts.
+    pub reference_epoch_ns: i64,
+}
+fixed_message!(ControlOutput, TopicId::ControlOutput, |m| all_finite(&[
+    m.v,
+    m.w,
+    m.lyapunov,
+    m.lyapunov_rate
+]));
+
+/// Scheduler → monitor: the predicted next update instant and why.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("stc.Prediction.v1")]
+pub struct PredictionMsg {
+    /// Common header.
+    pub header: Header,
+    /// Index of the update the prediction was made at.
+    pub update_index: u64,
+    /// Run time (ns) of the current update instant.
+    pub t_k_ns: i64,
+    /// Predicted run time (ns) of the next update instant.
+    pub t_next_ns: i64,
+    /// Why the next update happens (wire code of `stc_core::trigger::TriggerReason`).
+    pub reason: u8,
+    /// Version of the plan the prediction used.
+    pub plan_version: u64,
+}
+fixed_message!(PredictionMsg, TopicId::Prediction, |_m| true);
+
+/// Which service a [`Status`] comes from.
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ServiceId {
+    /// Trajectory generator.
+    Trajectory = 0,
+    /// Robot plant (simulated robot).
+    Plant = 1,
+    /// Self-triggered scheduler.
+    Scheduler = 2,
+    /// Controller.
+    Controller = 3,
+    /// Channel-load monitor.
+    Monitor = 4,
+}
+
+impl ServiceId {
+    /// All services, in wire-code order.
+    pub const ALL: [ServiceId; 5] = [
+        ServiceId::Trajectory,
+        ServiceId::Plant,
+        ServiceId::Scheduler,
+        ServiceId::Controller,
+        ServiceId::Monitor,
+    ];
+
+    /// Lower-case name, used for node names, process names and logs.
+    pub const fn name(self) -> &'static str {
+        match self {
+            ServiceId::Trajectory => "trajectory",
+            ServiceId::Plant => "plant",
+            ServiceId::Scheduler => "scheduler",
+            ServiceId::Controller => "controller",
+            ServiceId::Monitor => "monitor",
+        }
+    }
+
+    /// The wire code.
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// The service of a wire code, if valid.
+    pub fn from_code(code: u8) -> Option<Self> {
+        Self::ALL.get(code as usize).copied()
+    }
+}
+
+/// The life-cycle state reported in a [`Status`].
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ServiceState {
+    /// All ports are open; waiting for [`RunCommand::Start`].
+    Ready = 0,
+    /// The run finished normally.
+    Done = 1,
+    /// The service failed; the run is invalid.
+    Failed = 2,
+}
+
+impl ServiceState {
+    /// The wire code.
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// The state of a wire code, if valid.
+    pub fn from_code(code: u8) -> Option<Self> {
+        match code {
+            0 => Some(ServiceState::Ready),
+            1 => Some(ServiceState::Done),
+            2 => Some(ServiceState::Failed),
+            _ => None,
+        }
+    }
+}
+
+/// Number of slots of the per-topic count arrays in [`Status`] (≥ [`TopicId::COUNT`]).
+pub const COUNT_SLOTS: usize = 16;
+
+/// Every service → launcher: life-cycle state and this service's own message counts.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("stc.Status.v1")]
+pub struct Status {
+    /// Common header.
+    pub header: Header,
+    /// Wire code of the [`ServiceId`] that sent it.
+    pub service: u8,
+    /// Wire code of the [`ServiceState`].
+    pub state: u8,
+    /// Messages this service published, indexed by [`TopicId::index`].
+    pub published: [u64; COUNT_SLOTS],
+    /// Messages this service received, indexed by [`TopicId::index`].
+    pub received: [u64; COUNT_SLOTS],
+}
+fixed_message!(Status, TopicId::Status, |_m| true);
+
+impl Status {
+    /// The sending service, if the code is valid.
+    pub fn service_id(&self) -> Option<ServiceId> {
+        ServiceId::from_code(self.service)
+    }
+
+    /// The reported state, if the code is valid.
+    pub fn service_state(&self) -> Option<ServiceState> {
+        ServiceState::from_code(self.state)
+    }
+}
+
+/// A command in a [`RunControl`] message.
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RunCommand {
+    /// Start the run (run time 0 is now).
+    Start = 0,
+    /// Stop the run and exit.
+    Stop = 1,
+}
+
+impl RunCommand {
+    /// The wire code.
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// The command of a wire code, if valid.
+    pub fn from_code(code: u8) -> Option<Self> {
+        match code {
+            0 => Some(RunCommand::Start),
+            1 => Some(RunCommand::Stop),
+            _ => None,
+        }
+    }
+}
+
+/// Launcher → services: start or stop the run.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("stc.RunControl.v1")]
+pub struct RunControl {
+    /// Common header.
+    pub header: Header,
+    /// Wire code of the [`RunCommand`].
+    pub command: u8,
+}
+fixed_message!(RunControl, TopicId::RunControl, |_m| true);
+
+impl RunControl {
+    /// The command, if the code is valid.
+    pub fn run_command(&self) -> Option<RunCommand> {
+        RunCommand::from_code(self.command)
+    }
+}
+
+/// One segment of a plan: constant `v`, `w` for `duration_ns`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("stc.PlanSegmentWire.v1")]
+pub struct PlanSegmentWire {
+    /// Duration of the segment (ns).
+    pub duration_ns: i64,
+    /// Linear velocity (m/s).
+    pub v: f64,
+    /// Angular velocity (rad/s).
+    pub w: f64,
+}
+
+impl PlanSegmentWire {
+    /// True if `v` and `w` are finite.
+    pub fn is_finite(&self) -> bool {
+        all_finite(&[self.v, self.w])
+    }
+}
+
+/// User header of a plan message (trajectory generator → scheduler, controller, monitor);
+/// the payload is `[PlanSegmentWire]`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("stc.PlanHeader.v1")]
+pub struct PlanHeader {
+    /// Common header.
+    pub header: Header,
+    /// Plan version, incremented by the generator for each new plan.
+    pub version: u64,
+    /// Start pose x (m) of the reference path.
+    pub start_x: f64,
+    /// Start pose y (m).
+    pub start_y: f64,
+    /// Start heading (rad).
+    pub start_theta: f64,
+    /// Number of segments in the payload (equals the slice length).
+    pub segment_count: u32,
+}
+
+impl SliceHeader for PlanHeader {
+    type Element = PlanSegmentWire;
+    const TOPIC: TopicId = TopicId::Plan;
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
+    fn is_finite(&self) -> bool {
+        all_finite(&[self.start_x, self.start_y, self.start_theta])
+    }
+    fn element_is_finite(element: &PlanSegmentWire) -> bool {
+        element.is_finite()
+    }
+}
+
+impl PlanHeader {
+    /// True if the start pose is finite.
+    pub fn is_finite(&self) -> bool {
+        <Self as SliceHeader>::is_finite(self)
+    }
+}
+
+/// One ground-truth pose sample.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("stc.PoseSampleWire.v1")]
+pub struct PoseSampleWire {
+    /// Run time (ns) of the sample.
+    pub t_ns: i64,
+    /// Position x (m).
+    pub x: f64,
+    /// Position y (m).
+    pub y: f64,
+    /// Heading (rad).
+    pub theta: f64,
+}
+
+impl PoseSampleWire {
+    /// True if `x`, `y`, `theta` are finite.
+    pub fn is_finite(&self) -> bool {
+        all_finite(&[self.x, self.y, self.theta])
+    }
+}
+
+/// User header of a ground-truth message (plant → monitor; simulation only, not a wireless
+/// access); the payload is `[PoseSampleWire]` covering one inter-update interval.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("stc.GroundTruthHeader.v1")]
+pub struct GroundTruthHeader {
+    /// Common header.
+    pub header: Header,
+    /// Index of the update that starts the interval.
+    pub update_index: u64,
+    /// Run time (ns) of the interval's start.
+    pub interval_start_ns: i64,
+    /// Run time (ns) of the interval's end.
+    pub interval_end_ns: i64,
+    /// 1 for the last interval of the run, else 0.
+    pub is_final: u8,
+}
+
+impl SliceHeader for GroundTruthHeader {
+    type Element = PoseSampleWire;
+    const TOPIC: TopicId = TopicId::GroundTruth;
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
+    fn element_is_finite(element: &PoseSampleWire) -> bool {
+        element.is_finite()
+    }
+}

@@ -1,0 +1,555 @@
+//! Topics: service names, QoS, and the one function per topic that opens it.
+//!
+//! Each topic is a pair of iceoryx2 services with the same name: a publish-subscribe service
+//! carrying the data, and an event service whose notifier the publisher triggers after every
+//! send, so that a subscriber's listener can wake a `WaitSet` (a `Subscriber` itself cannot be
+//! attached to one). iceoryx2 keys a service by name *and* messaging pattern, so both share
+//! the name `stc/<run_id>/robot<id>/<topic>`.
+
+use core::fmt;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+
+use crate::messages::{
+    Command, ControlOutput, FixedMessage, GroundTruthHeader, Measurement, PlanHeader,
+    PredictionMsg, RunControl, SliceHeader, Status, Wake,
+};
+
+/// The iceoryx2 service variant used by every process: inter-process, single-threaded ports.
+pub type Svc = ipc::Service;
+
+/// Every topic of the system.
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum TopicId {
+    /// [`Measurement`]: robot → remote centre (uplink).
+    Measurement = 0,
+    /// [`Command`]: scheduler → robot (downlink).
+    Command = 1,
+    /// [`Wake`]: scheduler → controller.
+    Wake = 2,
+    /// [`ControlOutput`]: controller → scheduler.
+    ControlOutput = 3,
+    /// [`PredictionMsg`]: scheduler → monitor.
+    Prediction = 4,
+    /// Plan (`PlanHeader` + `[PlanSegmentWire]`): trajectory generator → scheduler,
+    /// controller, monitor.
+    Plan = 5,
+    /// Ground truth (`GroundTruthHeader` + `[PoseSampleWire]`): plant → monitor.
+    GroundTruth = 6,
+    /// [`Status`]: every service → launcher.
+    Status = 7,
+    /// [`RunControl`]: launcher → services.
+    RunControl = 8,
+}
+
+impl TopicId {
+    /// Number of topics.
+    pub const COUNT: usize = 9;
+
+    /// All topics, in index order.
+    pub const ALL: [TopicId; TopicId::COUNT] = [
+        TopicId::Measurement,
+        TopicId::Command,
+        TopicId::Wake,
+        TopicId::ControlOutput,
+        TopicId::Prediction,
+        TopicId::Plan,
+        TopicId::GroundTruth,
+        TopicId::Status,
+        TopicId::RunControl,
+    ];
+
+    /// Index into per-topic arrays such as [`Status::published`].
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The topic of an index, if valid.
+    pub fn from_index(index: usize) -> Option<Self> {
+        Self::ALL.get(index).copied()
+    }
+
+    /// The last path element of the topic's service name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            TopicId::Measurement => "measurement",
+            TopicId::Command => "command",
+            TopicId::Wake => "wake",
+            TopicId::ControlOutput => "control_output",
+            TopicId::Prediction => "prediction",
+            TopicId::Plan => "plan",
+            TopicId::GroundTruth => "ground_truth",
+            TopicId::Status => "status",
+            TopicId::RunControl => "run_control",
+        }
+    }
+
+    /// The full service name in a name space: `stc/<run_id>/robot<id>/<topic>`.
+    pub fn service_name(&self, ns: &Namespace) -> String {
+        format!("{}/{}", ns.prefix(), self.name())
+    }
+
+    /// The quality-of-service settings of this topic (the only place they are defined).
+    pub const fn qos(self) -> TopicQos {
+        // Enough for 5 services + launcher + a test/recorder on every topic.
+        let base = TopicQos {
+            subscriber_buffer: 256,
+            history: 0,
+            max_publishers: 4,
+            max_subscribers: 8,
+            max_nodes: 16,
+            max_borrowed_samples: 2,
+            max_loaned_samples: 2,
+            initial_max_slice_len: 0,
+            safe_overflow: false,
+            backpressure: BackpressureStrategy::RetryUntilDelivered,
+        };
+        match self {
+            // A late subscriber must get the latest plan / the latest status of each service.
+            TopicId::Plan => TopicQos {
+                history: 1,
+                subscriber_buffer: 64,
+                initial_max_slice_len: 64,
+                ..base
+            },
+            TopicId::Status => TopicQos { history: 1, max_publishers: 8, ..base },
+            // Up to ~100 000 samples (32 B each) per message: the data segment holds
+            // max_subscribers * (buffer + borrowed) + history + loaned chunks of the largest
+            // size seen, so keep those counts small. The blocking back-pressure still
+            // guarantees that nothing is lost.
+            TopicId::GroundTruth => TopicQos {
+                subscriber_buffer: 8,
+                max_subscribers: 3,
+                initial_max_slice_len: 1024,
+                ..base
+            },
+            _ => base,
+        }
+    }
+}
+
+impl fmt::Display for TopicId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Quality-of-service settings of one topic (see [`TopicId::qos`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TopicQos {
+    /// Subscriber buffer (samples): the service maximum and every subscriber's size.
+    pub subscriber_buffer: usize,
+    /// Samples a late subscriber receives on connection.
+    pub history: usize,
+    /// Maximum publishers (and notifiers).
+    pub max_publishers: usize,
+    /// Maximum subscribers (and listeners).
+    pub max_subscribers: usize,
+    /// Maximum nodes that may open the service.
+    pub max_nodes: usize,
+    /// Samples a subscriber may hold at once.
+    pub max_borrowed_samples: usize,
+    /// Samples a publisher may loan at once.
+    pub max_loaned_samples: usize,
+    /// Slice topics: initial maximum slice length (elements); grows by powers of two.
+    /// 0 for fixed-size topics.
+    pub initial_max_slice_len: usize,
+    /// iceoryx2's safe overflow (drop the oldest sample when full): always off here.
+    pub safe_overflow: bool,
+    /// What a publisher does when a subscriber's buffer is full: block until there is room.
+    pub backpressure: BackpressureStrategy,
+}
+
+/// Why a [`Namespace`] is invalid.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum NamespaceError {
+    /// The run id is empty.
+    #[error("run id is empty")]
+    Empty,
+    /// The run id is longer than [`Namespace::MAX_RUN_ID_LEN`].
+    #[error("run id is longer than {} characters", Namespace::MAX_RUN_ID_LEN)]
+    TooLong,
+    /// The run id contains a character other than ASCII letters, digits, `-`, `_`, `.`.
+    #[error("run id {0:?} may contain only ASCII letters, digits, '-', '_' and '.'")]
+    InvalidCharacter(String),
+}
+
+/// The name space of every service name: one run of one robot, so that two runs (and later a
+/// fleet of robots) never collide.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct Namespace {
+    /// Identifies the run (ASCII letters, digits, `-`, `_`, `.`).
+    pub run_id: String,
+    /// Identifies the robot within the run.
+    pub robot_id: u32,
+}
+
+impl Namespace {
+    /// Longest accepted run id (keeps service names well under iceoryx2's 255 bytes).
+    pub const MAX_RUN_ID_LEN: usize = 128;
+
+    /// A validated name space.
+    pub fn new(run_id: impl Into<String>, robot_id: u32) -> Result<Self, NamespaceError> {
+        let ns = Self {
+            run_id: run_id.into(),
+            robot_id,
+        };
+        ns.validate()?;
+        Ok(ns)
+    }
+
+    /// Checks the run id.
+    pub fn validate(&self) -> Result<(), NamespaceError> {
+        if self.run_id.is_empty() {
+            return Err(NamespaceError::Empty);
+        }
+        if self.run_id.len() > Self::MAX_RUN_ID_LEN {
+            return Err(NamespaceError::TooLong);
+        }
+        if !self
+            .run_id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        {
+            return Err(NamespaceError::InvalidCharacter(self.run_id.clone()));
+        }
+        Ok(())
+    }
+
+    /// `stc/<run_id>/robot<id>`: the common prefix of this name space's service names.
+    pub fn prefix(&self) -> String {
+        format!("stc/{}/robot{}", self.run_id, self.robot_id)
+    }
+}
+
+/// A failure while opening a topic or creating one of its ports.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("topic {topic} ({service_name}): {operation}: {detail}")]
+pub struct IpcError {
+    /// The topic concerned.
+    pub topic: TopicId,
+    /// Its full service name.
+    pub service_name: String,
+    /// What was attempted.
+    pub operation: &'static str,
+    /// iceoryx2's error, formatted.
+    pub detail: String,
+}
+
+fn ipc_error(
+    topic: TopicId,
+    service_name: &str,
+    operation: &'static str,
+    detail: impl fmt::Debug,
+) -> IpcError {
+    IpcError {
+        topic,
+        service_name: service_name.to_string(),
+        operation,
+        detail: format!("{detail:?}"),
+    }
+}
+
+fn open_event(
+    node: &Node<Svc>,
+    topic: TopicId,
+    name: &ServiceName,
+    name_str: &str,
+) -> Result<EventFactory<Svc>, IpcError> {
+    let qos = topic.qos();
+    node.service_builder(name)
+        .event()
+        .max_notifiers(qos.max_publishers)
+        .max_listeners(qos.max_subscribers)
+        .max_nodes(qos.max_nodes)
+        .open_or_create()
+        .map_err(|e| ipc_error(topic, name_str, "open event service", e))
+}
+
+fn service_name(topic: TopicId, ns: &Namespace) -> Result<(ServiceName, String), IpcError> {
+    let name_str = topic.service_name(ns);
+    if let Err(e) = ns.validate() {
+        return Err(ipc_error(topic, &name_str, "validate name space", e));
+    }
+    let name = ServiceName::new(&name_str)
+        .map_err(|e| ipc_error(topic, &name_str, "make service name", e))?;
+    Ok((name, name_str))
+}
+
+/// An open fixed-size topic: its publish-subscribe service and its paired event service.
+/// Ports created here carry the topic's QoS.
+#[derive(Debug)]
+pub struct Topic<T: FixedMessage> {
+    name: String,
+    pubsub: PubSubFactory<Svc, T, ()>,
+    event: EventFactory<Svc>,
+}
+
+impl<T: FixedMessage> Topic<T> {
+    /// Opens (or creates) the topic `T::TOPIC` in `ns` with its QoS.
+    pub fn open(node: &Node<Svc>, ns: &Namespace) -> Result<Self, IpcError> {
+        let topic = T::TOPIC;
+        let qos = topic.qos();
+        let (name, name_str) = service_name(topic, ns)?;
+        let pubsub = node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .enable_safe_overflow(qos.safe_overflow)
+            .subscriber_max_buffer_size(qos.subscriber_buffer)
+            .subscriber_max_borrowed_samples(qos.max_borrowed_samples)
+            .history_size(qos.history)
+            .max_publishers(qos.max_publishers)
+            .max_subscribers(qos.max_subscribers)
+            .max_nodes(qos.max_nodes)
+            .open_or_create()
+            .map_err(|e| ipc_error(topic, &name_str, "open publish-subscribe service", e))?;
+        let event = open_event(node, topic, &name, &name_str)?;
+        Ok(Self {
+            name: name_str,
+            pubsub,
+            event,
+        })
+    }
+
+    /// The topic.
+    pub fn id(&self) -> TopicId {
+        T::TOPIC
+    }
+
+    /// The full service name.
+    pub fn service_name(&self) -> &str {
+        &self.name
+    }
+
+    /// A publisher with the topic's QoS (blocking back-pressure).
+    pub fn publisher(&self) -> Result<Publisher<Svc, T, ()>, IpcError> {
+        let qos = T::TOPIC.qos();
+        self.pubsub
+            .publisher_builder()
+            .max_loaned_samples(qos.max_loaned_samples)
+            .backpressure_strategy(qos.backpressure)
+            .create()
+            .map_err(|e| ipc_error(T::TOPIC, &self.name, "create publisher", e))
+    }
+
+    /// A subscriber with the topic's buffer size.
+    pub fn subscriber(&self) -> Result<Subscriber<Svc, T, ()>, IpcError> {
+        self.pubsub
+            .subscriber_builder()
+            .buffer_size(T::TOPIC.qos().subscriber_buffer)
+            .create()
+            .map_err(|e| ipc_error(T::TOPIC, &self.name, "create subscriber", e))
+    }
+
+    /// The notifier the publisher triggers after every send.
+    pub fn notifier(&self) -> Result<Notifier<Svc>, IpcError> {
+        self.event
+            .notifier_builder()
+            .create()
+            .map_err(|e| ipc_error(T::TOPIC, &self.name, "create notifier", e))
+    }
+
+    /// The listener that wakes a subscriber's `WaitSet`.
+    pub fn listener(&self) -> Result<Listener<Svc>, IpcError> {
+        self.event
+            .listener_builder()
+            .create()
+            .map_err(|e| ipc_error(T::TOPIC, &self.name, "create listener", e))
+    }
+
+    /// Subscribers currently registered with the service.
+    pub fn number_of_subscribers(&self) -> usize {
+        self.pubsub.dynamic_config().number_of_subscribers()
+    }
+
+    /// Publishers currently registered with the service.
+    pub fn number_of_publishers(&self) -> usize {
+        self.pubsub.dynamic_config().number_of_publishers()
+    }
+
+    /// Listeners currently registered with the paired event service.
+    pub fn number_of_listeners(&self) -> usize {
+        self.event.dynamic_config().number_of_listeners()
+    }
+
+    /// The underlying publish-subscribe port factory.
+    pub fn pubsub(&self) -> &PubSubFactory<Svc, T, ()> {
+        &self.pubsub
+    }
+
+    /// The underlying event port factory.
+    pub fn event(&self) -> &EventFactory<Svc> {
+        &self.event
+    }
+}
+
+/// An open slice topic (user header `H` + `[H::Element]`) and its paired event service.
+#[derive(Debug)]
+pub struct SliceTopic<H: SliceHeader> {
+    name: String,
+    pubsub: PubSubFactory<Svc, [H::Element], H>,
+    event: EventFactory<Svc>,
+}
+
+impl<H: SliceHeader> SliceTopic<H> {
+    /// Opens (or creates) the topic `H::TOPIC` in `ns` with its QoS.
+    pub fn open(node: &Node<Svc>, ns: &Namespace) -> Result<Self, IpcError> {
+        let topic = H::TOPIC;
+        let qos = topic.qos();
+        let (name, name_str) = service_name(topic, ns)?;
+        let pubsub = node
+            .service_builder(&name)
+            .publish_subscribe::<[H::Element]>()
+            .user_header::<H>()
+            .enable_safe_overflow(qos.safe_overflow)
+            .subscriber_max_buffer_size(qos.subscriber_buffer)
+            .subscriber_max_borrowed_samples(qos.max_borrowed_samples)
+            .history_size(qos.history)
+            .max_publishers(qos.max_publishers)
+            .max_subscribers(qos.max_subscribers)
+            .max_nodes(qos.max_nodes)
+            .open_or_create()
+            .map_err(|e| ipc_error(topic, &name_str, "open publish-subscribe service", e))?;
+        let event = open_event(node, topic, &name, &name_str)?;
+        Ok(Self {
+            name: name_str,
+            pubsub,
+            event,
+        })
+    }
+
+    /// The topic.
+    pub fn id(&self) -> TopicId {
+        H::TOPIC
+    }
+
+    /// The full service name.
+    pub fn service_name(&self) -> &str {
+        &self.name
+    }
+
+    /// A publisher with the topic's QoS: blocking back-pressure, initial slice length,
+    /// power-of-two growth of the data segment.
+    pub fn publisher(&self) -> Result<Publisher<Svc, [H::Element], H>, IpcError> {
+        let qos = H::TOPIC.qos();
+        self.pubsub
+            .publisher_builder()
+            .max_loaned_samples(qos.max_loaned_samples)
+            .backpressure_strategy(qos.backpressure)
+            .initial_max_slice_len(qos.initial_max_slice_len.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| ipc_error(H::TOPIC, &self.name, "create publisher", e))
+    }
+
+    /// A subscriber with the topic's buffer size.
+    pub fn subscriber(&self) -> Result<Subscriber<Svc, [H::Element], H>, IpcError> {
+        self.pubsub
+            .subscriber_builder()
+            .buffer_size(H::TOPIC.qos().subscriber_buffer)
+            .create()
+            .map_err(|e| ipc_error(H::TOPIC, &self.name, "create subscriber", e))
+    }
+
+    /// The notifier the publisher triggers after every send.
+    pub fn notifier(&self) -> Result<Notifier<Svc>, IpcError> {
+        self.event
+            .notifier_builder()
+            .create()
+            .map_err(|e| ipc_error(H::TOPIC, &self.name, "create notifier", e))
+    }
+
+    /// The listener that wakes a subscriber's `WaitSet`.
+    pub fn listener(&self) -> Result<Listener<Svc>, IpcError> {
+        self.event
+            .listener_builder()
+            .create()
+            .map_err(|e| ipc_error(H::TOPIC, &self.name, "create listener", e))
+    }
+
+    /// Subscribers currently registered with the service.
+    pub fn number_of_subscribers(&self) -> usize {
+        self.pubsub.dynamic_config().number_of_subscribers()
+    }
+
+    /// Publishers currently registered with the service.
+    pub fn number_of_publishers(&self) -> usize {
+        self.pubsub.dynamic_config().number_of_publishers()
+    }
+
+    /// Listeners currently registered with the paired event service.
+    pub fn number_of_listeners(&self) -> usize {
+        self.event.dynamic_config().number_of_listeners()
+    }
+
+    /// The underlying publish-subscribe port factory.
+    pub fn pubsub(&self) -> &PubSubFactory<Svc, [H::Element], H> {
+        &self.pubsub
+    }
+
+    /// The underlying event port factory.
+    pub fn event(&self) -> &EventFactory<Svc> {
+        &self.event
+    }
+}
+
+/// Opens the uplink [`Measurement`] topic (robot → remote centre).
+pub fn open_measurement(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<Measurement>, IpcError> {
+    Topic::open(node, ns)
+}
+
+/// Opens the downlink [`Command`] topic (scheduler → robot).
+pub fn open_command(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<Command>, IpcError> {
+    Topic::open(node, ns)
+}
+
+/// Opens the [`Wake`] topic (scheduler → controller).
+pub fn open_wake(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<Wake>, IpcError> {
+    Topic::open(node, ns)
+}
+
+/// Opens the [`ControlOutput`] topic (controller → scheduler).
+pub fn open_control_output(
+    node: &Node<Svc>,
+    ns: &Namespace,
+) -> Result<Topic<ControlOutput>, IpcError> {
+    Topic::open(node, ns)
+}
+
+/// Opens the [`PredictionMsg`] topic (scheduler → monitor).
+pub fn open_prediction(
+    node: &Node<Svc>,
+    ns: &Namespace,
+) -> Result<Topic<PredictionMsg>, IpcError> {
+    Topic::open(node, ns)
+}
+
+/// Opens the plan topic (trajectory generator → scheduler, controller, monitor; history 1).
+pub fn open_plan(node: &Node<Svc>, ns: &Namespace) -> Result<SliceTopic<PlanHeader>, IpcError> {
+    SliceTopic::open(node, ns)
+}
+
+/// Opens the ground-truth topic (plant → monitor; simulation only).
+pub fn open_ground_truth(
+    node: &Node<Svc>,
+    ns: &Namespace,
+) -> Result<SliceTopic<GroundTruthHeader>, IpcError> {
+    SliceTopic::open(node, ns)
+}
+
+/// Opens the [`Status`] topic (every service → launcher; history 1).
+pub fn open_status(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<Status>, IpcError> {
+    Topic::open(node, ns)
+}
+
+/// Opens the [`RunControl`] topic (launcher → services).
+pub fn open_run_control(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<RunControl>, IpcError> {
+    Topic::open(node, ns)
+}

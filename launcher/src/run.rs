@@ -1,0 +1,226 @@
+//! `stc run`: the five services as separate processes over iceoryx2.
+
+use crate::input::ScenarioArgs;
+use crate::supervise::{Exit, ProcessGroup};
+use crate::CommandError;
+use anyhow::{anyhow, Context, Result};
+use clap::Args;
+use ipc_types::messages::{Header, RunCommand, RunControl, ServiceId, ServiceState, Status};
+use ipc_types::topic::Namespace;
+use stc_harness::stc_runtime::{create_node, Counters, Reactor, TopicPublisher, TopicSubscriber};
+use stc_harness::ClockMode;
+use stc_monitor::SystemSummary;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// Arguments of `stc run`.
+#[derive(Args, Debug, Clone)]
+pub struct RunArgs {
+    /// The scenario and rule.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Clock: lockstep simulated time, or the wall clock.
+    #[arg(long, value_enum, default_value_t = ClockMode::Sim)]
+    pub clock: ClockMode,
+    /// Speed-up of the wall clock (e.g. 20 runs 20 times faster than real time).
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Output folder for trace.mcap and summary.json [default: a new folder under runs/].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// How long every service may take to come up.
+const STARTUP_TIMEOUT: Duration = Duration::from_secs(20);
+/// How long services get to exit after Stop before they are killed.
+const STOP_GRACE: Duration = Duration::from_millis(500);
+
+/// Validates everything the user gave before any process starts.
+fn prepare(args: &RunArgs) -> Result<(stc_core::Scenario, PathBuf), CommandError> {
+    let (scenario, _spec) = args.scenario.load_spec()?;
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        return Err(CommandError::Input(format!(
+            "--speed must be a positive number (got {})",
+            args.speed
+        )));
+    }
+    let out = match &args.out {
+        Some(d) => d.clone(),
+        None => PathBuf::from("runs").join(format!("{}-{}", scenario.name, run_stamp())),
+    };
+    for existing in ["trace.mcap", "summary.json"] {
+        if out.join(existing).exists() {
+            return Err(CommandError::Input(format!(
+                "output folder {} already holds {existing}: choose another --out (nothing recorded is overwritten)",
+                out.display()
+            )));
+        }
+    }
+    std::fs::create_dir_all(&out)
+        .map_err(|e| CommandError::Input(format!("cannot create output folder {}: {e}", out.display())))?;
+    let probe = out.join(".stc-write-test");
+    std::fs::write(&probe, b"")
+        .map_err(|e| CommandError::Input(format!("output folder {} is not writable: {e}", out.display())))?;
+    let _ = std::fs::remove_file(probe);
+    Ok((scenario, out))
+}
+
+fn run_stamp() -> String {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    format!(
+        "{}-{:09}-{}",
+        now.as_secs(),
+        now.subsec_nanos(),
+        std::process::id()
+    )
+}
+
+/// Runs `stc run`.
+pub fn run(args: &RunArgs) -> Result<SystemSummary, CommandError> {
+    let (scenario, out) = prepare(args)?;
+    let scenario_file = out.join("scenario.toml");
+    std::fs::write(&scenario_file, scenario.to_toml())
+        .map_err(|e| CommandError::Input(format!("cannot write {}: {e}", scenario_file.display())))?;
+    let run_id = format!("r{}", run_stamp().replace('-', "_"));
+    let summary = supervise(args, &run_id, &scenario_file, &out)?;
+    Ok(summary)
+}
+
+fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> Result<SystemSummary> {
+    let ns = Namespace::new(run_id, 0)?;
+    let node = create_node(&format!("stc-launcher-{run_id}"))?;
+    let counters = Counters::new();
+    let mut statuses = TopicSubscriber::<Status>::open(&node, &ns, counters.clone())?;
+    let mut control = TopicPublisher::<RunControl>::open(&node, &ns, counters)?;
+    let mut reactor = Reactor::new()?;
+    reactor.attach(&statuses)?;
+
+    let exe = std::env::current_exe().context("locating the stc executable")?;
+    let mut group = ProcessGroup::new();
+    for service in ServiceId::ALL {
+        let mut cmd = Command::new(&exe);
+        cmd.arg("service")
+            .arg(service.name())
+            .arg("--run-id")
+            .arg(run_id)
+            .arg("--scenario")
+            .arg(scenario_file)
+            .arg("--out")
+            .arg(out)
+            .arg("--clock")
+            .arg(args.clock.name())
+            .arg("--speed")
+            .arg(args.speed.to_string());
+        group.spawn(service.name(), cmd)?;
+    }
+
+    let mut ready = [false; 5];
+    let mut done = [false; 5];
+    let mut started = false;
+    let started_at = Instant::now();
+    let failure = loop {
+        if let Some(exit) = group.next_exit(Duration::ZERO) {
+            break Some(exit);
+        }
+        // The reactor wakes on every status; the timeout bounds how late a child's exit is seen.
+        let wake = reactor.wait(Some(Duration::from_millis(50)))?;
+        if wake.is_terminate() {
+            tracing::warn!("interrupted: stopping every service");
+            stop(&mut control, &group);
+            return Err(anyhow!(
+                "interrupted; services stopped, trace finalised in {}",
+                out.display()
+            ));
+        }
+        statuses.drain(|s| {
+            if let (Some(id), Some(state)) = (s.service_id(), s.service_state()) {
+                match state {
+                    ServiceState::Ready => ready[id.code() as usize] = true,
+                    ServiceState::Done => done[id.code() as usize] = true,
+                    ServiceState::Failed => {}
+                }
+            }
+        })?;
+        if !started && ready.iter().all(|r| *r) {
+            started = true;
+            control.publish(RunControl {
+                header: Header::at(0),
+                command: RunCommand::Start.code(),
+            })?;
+        }
+        if !started && started_at.elapsed() > STARTUP_TIMEOUT {
+            stop(&mut control, &group);
+            return Err(anyhow!("services did not all come up within {STARTUP_TIMEOUT:?}"));
+        }
+        if done[ServiceId::Monitor.code() as usize] {
+            break None;
+        }
+    };
+    if let Some(exit) = failure {
+        group.stop_all(Duration::from_millis(300));
+        return Err(anyhow!(
+            "service {} {} before the run ended; every other service was stopped",
+            exit.service,
+            exit.describe()
+        ));
+    }
+    let exits = stop(&mut control, &group);
+    if let Some(bad) = exits.iter().find(|e| !e.success()) {
+        return Err(anyhow!(
+            "service {} {} while stopping",
+            bad.service,
+            bad.describe()
+        ));
+    }
+    let text = std::fs::read_to_string(out.join("summary.json")).context("reading summary.json")?;
+    let summary: SystemSummary = serde_json::from_str(&text).context("parsing summary.json")?;
+    if summary.channel.unaccounted_publishes > 0 {
+        return Err(anyhow!(
+            "{} publishes on the wireless link were not accounted for by the monitor (see {})",
+            summary.channel.unaccounted_publishes,
+            out.join("summary.json").display()
+        ));
+    }
+    Ok(summary)
+}
+
+/// Asks every service to stop, then makes sure each has exited.
+fn stop(control: &mut TopicPublisher<RunControl>, group: &ProcessGroup) -> Vec<Exit> {
+    let _ = control.publish(RunControl {
+        header: Header::at(0),
+        command: RunCommand::Stop.code(),
+    });
+    let mut exits = Vec::new();
+    let deadline = Instant::now() + STOP_GRACE;
+    while group.running() > 0 && Instant::now() < deadline {
+        if let Some(e) = group.next_exit(deadline.saturating_duration_since(Instant::now())) {
+            exits.push(e);
+        }
+    }
+    exits.extend(group.stop_all(Duration::from_millis(300)));
+    exits
+}
+
+/// The summary printed by `stc run`: the report plus the channel accounting.
+pub fn format_summary(s: &SystemSummary, out: &Path) -> String {
+    let c = &s.channel;
+    let mut text = s.report.summary();
+    text.push_str(&format!("clock           {}\n", s.clock));
+    text.push_str(&format!(
+        "wireless        {} accesses ({} uplink + {} downlink), {} bytes, {:.3} accesses/s\n",
+        c.wireless_accesses, c.uplink_publishes, c.downlink_publishes, c.wireless_bytes, c.accesses_per_s
+    ));
+    text.push_str(&format!(
+        "channel         utilisation {:.6} % (IEEE 802.11g airtime), unaccounted publishes {}\n",
+        c.channel_utilisation * 100.0,
+        c.unaccounted_publishes
+    ));
+    text.push_str(&format!("trace           {}\n", out.join("trace.mcap").display()));
+    text
+}

@@ -1,0 +1,189 @@
+//! Process supervision: start the services as child processes, learn at once when one ends,
+//! and make sure none outlives the launcher.
+
+use anyhow::{Context, Result};
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// How a supervised process ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Exit {
+    /// The service's name.
+    pub service: String,
+    /// Its exit code, if it exited.
+    pub code: Option<i32>,
+    /// The signal that killed it, if any.
+    pub signal: Option<i32>,
+}
+
+impl Exit {
+    fn from_status(service: &str, status: ExitStatus) -> Self {
+        Self {
+            service: service.to_string(),
+            code: status.code(),
+            signal: status.signal(),
+        }
+    }
+
+    /// True for a clean exit (code 0).
+    pub fn success(&self) -> bool {
+        self.code == Some(0)
+    }
+
+    /// "exited with code 3" / "was killed by signal 9 (SIGKILL)".
+    pub fn describe(&self) -> String {
+        match (self.code, self.signal) {
+            (Some(c), _) => format!("exited with code {c}"),
+            (None, Some(s)) => format!("was killed by signal {s} ({})", signal_name(s)),
+            _ => "ended".to_string(),
+        }
+    }
+}
+
+fn signal_name(sig: i32) -> &'static str {
+    match sig {
+        libc::SIGKILL => "SIGKILL",
+        libc::SIGTERM => "SIGTERM",
+        libc::SIGINT => "SIGINT",
+        libc::SIGSEGV => "SIGSEGV",
+        libc::SIGABRT => "SIGABRT",
+        _ => "signal",
+    }
+}
+
+/// A group of child processes, each watched by a thread blocked in `wait()`, so the launcher
+/// learns of an exit as it happens.
+pub struct ProcessGroup {
+    pids: Vec<(String, u32)>,
+    alive: Arc<Mutex<Vec<bool>>>,
+    exits_tx: Sender<Exit>,
+    exits: Receiver<Exit>,
+}
+
+impl Default for ProcessGroup {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ProcessGroup {
+    /// An empty group.
+    pub fn new() -> Self {
+        let (exits_tx, exits) = channel();
+        Self {
+            pids: Vec::new(),
+            alive: Arc::new(Mutex::new(Vec::new())),
+            exits_tx,
+            exits,
+        }
+    }
+
+    /// Starts `command` as the service `name`. The child is killed by the kernel if the
+    /// launcher dies (PR_SET_PDEATHSIG), so nothing is left behind even after a SIGKILL.
+    pub fn spawn(&mut self, name: &str, mut command: Command) -> Result<u32> {
+        // SAFETY: prctl and getppid are async-signal-safe; nothing else runs in the child
+        // between fork and exec.
+        unsafe {
+            command.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        command.stdin(Stdio::null());
+        let child: Child = command
+            .spawn()
+            .with_context(|| format!("starting service {name}"))?;
+        let pid = child.id();
+        let index = self.pids.len();
+        self.pids.push((name.to_string(), pid));
+        self.alive.lock().expect("lock").push(true);
+        let tx = self.exits_tx.clone();
+        let alive = Arc::clone(&self.alive);
+        let service = name.to_string();
+        std::thread::spawn(move || {
+            let mut child = child;
+            let exit = match child.wait() {
+                Ok(status) => Exit::from_status(&service, status),
+                Err(_) => Exit {
+                    service: service.clone(),
+                    code: None,
+                    signal: None,
+                },
+            };
+            alive.lock().expect("lock")[index] = false;
+            let _ = tx.send(exit);
+        });
+        Ok(pid)
+    }
+
+    /// The services' names and process ids.
+    pub fn pids(&self) -> &[(String, u32)] {
+        &self.pids
+    }
+
+    /// Number of children still running.
+    pub fn running(&self) -> usize {
+        self.alive.lock().expect("lock").iter().filter(|a| **a).count()
+    }
+
+    /// The next exit, waiting at most `timeout`.
+    pub fn next_exit(&self, timeout: Duration) -> Option<Exit> {
+        match self.exits.recv_timeout(timeout) {
+            Ok(e) => Some(e),
+            Err(RecvTimeoutError::Timeout) | Err(RecvTimeoutError::Disconnected) => None,
+        }
+    }
+
+    /// Sends `signal` to every child still running.
+    pub fn signal_all(&self, signal: i32) {
+        let alive = self.alive.lock().expect("lock");
+        for (i, (_, pid)) in self.pids.iter().enumerate() {
+            if alive[i] {
+                // SAFETY: kill(2) on a pid we spawned and whose waiter has not reaped it yet.
+                unsafe {
+                    libc::kill(*pid as i32, signal);
+                }
+            }
+        }
+    }
+
+    /// Stops every child: SIGTERM, then SIGKILL for those still running after `grace`.
+    /// Returns the exits collected meanwhile.
+    pub fn stop_all(&self, grace: Duration) -> Vec<Exit> {
+        let mut exits = Vec::new();
+        self.signal_all(libc::SIGTERM);
+        let deadline = Instant::now() + grace;
+        while self.running() > 0 {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            if let Some(e) = self.next_exit(left) {
+                exits.push(e);
+            }
+        }
+        if self.running() > 0 {
+            self.signal_all(libc::SIGKILL);
+            while self.running() > 0 {
+                match self.next_exit(Duration::from_secs(2)) {
+                    Some(e) => exits.push(e),
+                    None => break,
+                }
+            }
+        }
+        exits
+    }
+}
+
+impl Drop for ProcessGroup {
+    fn drop(&mut self) {
+        if self.running() > 0 {
+            self.signal_all(libc::SIGKILL);
+        }
+    }
+}

@@ -1,0 +1,198 @@
+//! The reference simulator's stepping loop, shared by [`simulate`](crate::simulate()) and
+//! [`simulate_traced`], with an optional observer that sees every update and every
+//! ground-truth interval.
+//!
+//! [`simulate`](crate::simulate()) runs the loop with the no-op observer `()`, so the traced
+//! run and the plain run step through exactly the same arithmetic and report the same
+//! numbers bit for bit; the observer only reads.
+
+use crate::kinematics::{Pose, Velocity};
+use crate::laws::ReferenceState;
+use crate::plant::{IdealPlant, PoseSample};
+use crate::report::{RunRecorder, RunReport, UpdateRecord};
+use crate::scenario::RunSpec;
+use crate::simulate::SimulationError;
+use crate::supervisor::{lyapunov_and_rate, ControlDecision, Phase, PhaseContext, Supervisor};
+use crate::time::Nanos;
+use crate::trigger::predict_next;
+
+/// What a run shows an observer as it steps. Both methods default to doing nothing.
+pub trait StepObserver {
+    /// One update: the measured pose, the controller's decision and the record as stored
+    /// in the report (the predicted next instant included).
+    fn on_update(&mut self, spec: &RunSpec, measured: Pose, decision: &ControlDecision, record: &UpdateRecord) {
+        let _ = (spec, measured, decision, record);
+    }
+
+    /// The ground-truth samples of one inter-update interval on the metric grid, during which
+    /// `u` was held in the phase context `ctx`.
+    fn on_interval(&mut self, spec: &RunSpec, ctx: PhaseContext, u: Velocity, samples: &[PoseSample]) {
+        let _ = (spec, ctx, u, samples);
+    }
+}
+
+/// The no-op observer: what [`simulate`](crate::simulate()) uses.
+impl StepObserver for () {}
+
+/// Runs a compiled scenario to its horizon, showing every step to `observer`.
+///
+/// This is the one stepping loop of the in-process simulator: at each update compute `u_k`,
+/// predict `t_{k+1}`, advance the plant to it, record the ground truth.
+pub fn simulate_observed<O: StepObserver + ?Sized>(
+    spec: &RunSpec,
+    observer: &mut O,
+) -> Result<RunReport, SimulationError> {
+    let mut plant = IdealPlant::new(spec.start);
+    let mut supervisor = Supervisor::new(spec.controller);
+    let mut recorder = RunRecorder::new(&spec.name, spec.trigger.rule.label(), spec.trigger.horizon);
+    let mut samples: Vec<PoseSample> = Vec::new();
+    let mut t = 0;
+    loop {
+        if recorder.updates().len() as u64 >= spec.max_updates {
+            return Err(SimulationError::TooManyUpdates {
+                limit: spec.max_updates,
+                at_s: crate::time::to_seconds(t),
+            });
+        }
+        let measured = plant.pose();
+        let decision = supervisor.decide(t, measured, &spec.plan);
+        let prediction = predict_next(
+            &spec.trigger,
+            &spec.controller,
+            &spec.plan,
+            decision.context,
+            t,
+            measured,
+            decision.u,
+        );
+        let record = UpdateRecord {
+            t,
+            phase: decision.phase,
+            u: decision.u,
+            lyapunov: decision.lyapunov,
+            lyapunov_rate: decision.lyapunov_rate,
+            next: prediction.next,
+            reason: prediction.reason,
+            switch_time: decision.switch_time,
+        };
+        observer.on_update(spec, measured, &decision, &record);
+        recorder.record_update(record);
+        samples.clear();
+        plant.hold(decision.u, prediction.next, spec.metric_step, &mut samples);
+        recorder.record_ground_truth(&spec.plan, decision.context, &samples);
+        observer.on_interval(spec, decision.context, decision.u, &samples);
+        if prediction.next >= spec.trigger.horizon {
+            break;
+        }
+        t = prediction.next;
+    }
+    Ok(recorder.finish())
+}
+
+/// One update of a traced run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TracedUpdate {
+    /// The update as the report records it: instant, phase, command, V, V̇, next instant,
+    /// reason and switch time.
+    pub record: UpdateRecord,
+    /// The pose the controller measured at the update.
+    pub measured: Pose,
+    /// The reference the active law used at the update (the path's start while approaching).
+    pub reference: ReferenceState,
+}
+
+/// One ground-truth sample of a traced run, on the metric grid.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TracedSample {
+    /// Run time (ns).
+    pub t: Nanos,
+    /// The robot's true pose.
+    pub pose: Pose,
+    /// The active phase.
+    pub phase: Phase,
+    /// The command held at this instant.
+    pub u: Velocity,
+    /// The active phase's reference at this instant (the path's start while approaching).
+    pub reference: ReferenceState,
+    /// Distance to that reference (m), as the RMS metric counts it.
+    pub distance: f64,
+    /// V of the active phase at this instant, along the motion.
+    pub lyapunov: f64,
+    /// V̇ under the held command at this instant.
+    pub lyapunov_rate: f64,
+}
+
+/// Everything a traced run saw: its updates and its ground truth.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunTrace {
+    /// Every update, in order.
+    pub updates: Vec<TracedUpdate>,
+    /// Every ground-truth sample on the metric grid, in order.
+    pub samples: Vec<TracedSample>,
+}
+
+impl StepObserver for RunTrace {
+    fn on_update(&mut self, spec: &RunSpec, measured: Pose, decision: &ControlDecision, record: &UpdateRecord) {
+        self.updates.push(TracedUpdate {
+            record: *record,
+            measured,
+            reference: decision.context.reference(&spec.plan, record.t),
+        });
+    }
+
+    fn on_interval(&mut self, spec: &RunSpec, ctx: PhaseContext, u: Velocity, samples: &[PoseSample]) {
+        self.samples.reserve(samples.len());
+        for s in samples {
+            let reference = ctx.reference(&spec.plan, s.t);
+            let (lyapunov, lyapunov_rate) = lyapunov_and_rate(&spec.controller, &spec.plan, ctx, s.t, s.pose, u);
+            self.samples.push(TracedSample {
+                t: s.t,
+                pose: s.pose,
+                phase: ctx.phase,
+                u,
+                reference,
+                distance: (reference.pose.x - s.pose.x).hypot(reference.pose.y - s.pose.y),
+                lyapunov,
+                lyapunov_rate,
+            });
+        }
+    }
+}
+
+/// Runs a compiled scenario like [`simulate`](crate::simulate()) and also returns its trace:
+/// per-update data (instant, measured pose, command, V, V̇, phase, reference) and every
+/// ground-truth sample. The report is identical to the one `simulate` returns.
+pub fn simulate_traced(spec: &RunSpec) -> Result<(RunReport, RunTrace), SimulationError> {
+    let mut trace = RunTrace::default();
+    let report = simulate_observed(spec, &mut trace)?;
+    Ok((report, trace))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::preset;
+
+    #[test]
+    fn traced_report_equals_the_plain_report_and_the_trace_is_consistent() {
+        for name in crate::PRESET_NAMES {
+            for trigger in ["lyapunov", "periodic:1", "error:0.25"] {
+                let spec = preset(name).unwrap().with_trigger(trigger).unwrap().compile().unwrap();
+                let plain = crate::simulate(&spec).unwrap();
+                let (traced, trace) = simulate_traced(&spec).unwrap();
+                assert_eq!(plain, traced, "{name} {trigger}");
+                assert_eq!(plain.d_rms_m.to_bits(), traced.d_rms_m.to_bits());
+                assert_eq!(trace.updates.len() as u64, plain.updates);
+                let grid = (spec.trigger.horizon / spec.metric_step) as usize;
+                assert_eq!(trace.samples.len(), grid, "{name} {trigger}");
+                let rms = (trace.samples.iter().map(|s| s.distance * s.distance).sum::<f64>()
+                    / trace.samples.len() as f64)
+                    .sqrt();
+                assert!((rms - plain.d_rms_m).abs() < 1e-9 * (1.0 + rms), "{rms} vs {}", plain.d_rms_m);
+                for (u, t) in trace.updates.iter().zip(&plain.update_times_ns) {
+                    assert_eq!(u.record.t, *t);
+                }
+            }
+        }
+    }
+}

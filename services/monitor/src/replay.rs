@@ -1,0 +1,87 @@
+//! `stc report`: the summary recomputed from a trace alone, by replaying its records through
+//! the monitor's own logic.
+
+use crate::records::{
+    command_message, controller_message, measurement_message, plan_message, prediction_message,
+};
+use crate::{MonitorLogic, PublisherCounts, SystemSummary};
+use anyhow::{bail, Context, Result};
+use ipc_types::convert::plan_from_wire;
+use ipc_types::messages::{GroundTruthHeader, Header, PoseSampleWire};
+use stc_trace::Trace;
+use std::path::Path;
+
+/// Recomputes a run's summary from the trace at `path`.
+pub fn summary_from_trace(path: &Path) -> Result<SystemSummary> {
+    let trace = Trace::read(path).with_context(|| format!("reading trace {}", path.display()))?;
+    summary_of(&trace)
+}
+
+/// Recomputes a run's summary from a trace read into memory.
+pub fn summary_of(trace: &Trace) -> Result<SystemSummary> {
+    let Some(run) = &trace.run else {
+        bail!("the trace has no /run record")
+    };
+    let mut logic = MonitorLogic::new(&run.scenario, &run.trigger, run.horizon_ns);
+    for p in &trace.plans {
+        let (h, segs) = plan_message(p);
+        logic.on_plan(plan_from_wire(&h, &segs).context("plan in the trace")?);
+    }
+    for m in &trace.measurements {
+        logic.on_measurement(&measurement_message(m));
+    }
+    for c in &trace.commands {
+        logic.on_command(&command_message(c));
+    }
+    for o in &trace.controller {
+        match controller_message(o) {
+            Some(o) => logic.on_control(&o),
+            None => bail!(
+                "controller record {} has an unknown phase {:?}",
+                o.update_index,
+                o.phase
+            ),
+        }
+    }
+    // Ground truth is grouped into the intervals the predictions define.
+    let mut samples = trace.ground_truth.iter().peekable();
+    for p in &trace.predictions {
+        let Some(msg) = prediction_message(p) else {
+            bail!("prediction record with unknown reason {:?}", p.reason)
+        };
+        logic.on_prediction(&msg);
+        let mut interval = Vec::new();
+        while let Some(s) = samples.next_if(|s| s.t_ns < p.t_next_ns) {
+            if s.t_ns >= p.t_k_ns {
+                interval.push(PoseSampleWire {
+                    t_ns: s.t_ns,
+                    x: s.x,
+                    y: s.y,
+                    theta: s.theta,
+                });
+            }
+        }
+        let header = GroundTruthHeader {
+            header: Header::at(p.t_k_ns),
+            update_index: p.update_index,
+            interval_start_ns: p.t_k_ns,
+            interval_end_ns: p.t_next_ns,
+            is_final: (p.t_next_ns >= run.horizon_ns) as u8,
+        };
+        logic.on_ground_truth(&header, &interval);
+    }
+    // The publishers' own counts are claims they made at the end of the run; the monitor
+    // stored them with the summary.
+    let claim = |key: &str| {
+        trace
+            .summary
+            .as_ref()
+            .and_then(|s| s.get(key))
+            .and_then(|v| v.as_u64())
+    };
+    let publishers = PublisherCounts {
+        uplink: claim("uplink_published_by_plant"),
+        downlink: claim("downlink_published_by_scheduler"),
+    };
+    Ok(logic.summary(&run.clock, publishers))
+}

@@ -1,0 +1,481 @@
+//! Typed ports: publishers that number, send, notify and count; subscribers that drain and
+//! count. All are opened through `ipc-types`, so every process uses the same QoS.
+
+use std::cell::Cell;
+use std::rc::Rc;
+
+use anyhow::{Context, Result};
+use iceoryx2::identifiers::UniquePublisherId;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use ipc_types::{
+    FixedMessage, Namespace, SliceHeader, SliceTopic, Svc, Topic, TopicId, COUNT_SLOTS,
+};
+
+/// Per-topic publish and receive counts of one process, shared by all ports created from the
+/// same [`Runtime`](crate::Runtime); they fill [`Status::published`](ipc_types::Status) and
+/// [`Status::received`](ipc_types::Status).
+#[derive(Debug, Clone, Default)]
+pub struct Counters(Rc<CountersInner>);
+
+#[derive(Debug, Default)]
+struct CountersInner {
+    published: [Cell<u64>; COUNT_SLOTS],
+    received: [Cell<u64>; COUNT_SLOTS],
+}
+
+impl Counters {
+    /// Fresh, all-zero counters.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Messages published per topic, indexed by [`TopicId::index`].
+    pub fn published(&self) -> [u64; COUNT_SLOTS] {
+        core::array::from_fn(|i| self.0.published[i].get())
+    }
+
+    /// Messages received per topic, indexed by [`TopicId::index`].
+    pub fn received(&self) -> [u64; COUNT_SLOTS] {
+        core::array::from_fn(|i| self.0.received[i].get())
+    }
+
+    /// Messages published on one topic.
+    pub fn published_on(&self, topic: TopicId) -> u64 {
+        self.0.published[topic.index()].get()
+    }
+
+    /// Messages received on one topic.
+    pub fn received_on(&self, topic: TopicId) -> u64 {
+        self.0.received[topic.index()].get()
+    }
+
+    fn add_published(&self, topic: TopicId) {
+        let c = &self.0.published[topic.index()];
+        c.set(c.get() + 1);
+    }
+
+    fn add_received(&self, topic: TopicId) {
+        let c = &self.0.received[topic.index()];
+        c.set(c.get() + 1);
+    }
+}
+
+/// A publisher whose peers can be counted and connected: see
+/// [`Runtime::wait_for_subscribers`](crate::Runtime::wait_for_subscribers).
+pub trait Connectable {
+    /// The topic.
+    fn topic_id(&self) -> TopicId;
+    /// Subscribers registered with the topic that also have a listener, i.e.
+    /// `min(subscribers, listeners)`.
+    fn peer_count(&self) -> usize;
+    /// Connects the publisher to subscribers that appeared after it (iceoryx2 does this only
+    /// on send or on request), delivering history if the topic keeps one.
+    fn update_connections(&self) -> Result<()>;
+}
+
+/// Something a [`Reactor`](crate::Reactor) can wait on: a subscriber's listener.
+pub trait Attachable {
+    /// The topic.
+    fn topic_id(&self) -> TopicId;
+    /// The listener that the topic's publishers notify after each send.
+    fn listener(&self) -> Rc<Listener<Svc>>;
+}
+
+/// Tracks the last sequence number per publisher to count gaps (lost messages).
+#[derive(Debug, Default)]
+struct SeqTracker {
+    last: Vec<(UniquePublisherId, u64)>,
+    gaps: u64,
+}
+
+impl SeqTracker {
+    fn observe(&mut self, origin: UniquePublisherId, seq: u64) {
+        match self.last.iter_mut().find(|(id, _)| *id == origin) {
+            Some((_, last)) => {
+                if seq > *last + 1 {
+                    self.gaps += seq - *last - 1;
+                }
+                *last = seq;
+            }
+            None => self.last.push((origin, seq)),
+        }
+    }
+}
+
+/// Publishes fixed-size messages of type `T` on `T::TOPIC`.
+///
+/// [`publish`](Self::publish) sets `header.seq` (1, 2, 3, …), loans a sample, sends it,
+/// notifies the topic's event service and counts it. With the topic's QoS a full subscriber
+/// buffer makes `publish` block until the subscriber has taken a sample (back-pressure).
+#[derive(Debug)]
+pub struct TopicPublisher<T: FixedMessage> {
+    publisher: Publisher<Svc, T, ()>,
+    notifier: Notifier<Svc>,
+    topic: Topic<T>,
+    seq: u64,
+    counters: Counters,
+}
+
+impl<T: FixedMessage> TopicPublisher<T> {
+    /// Opens `T::TOPIC` in `ns` and creates the publisher and notifier.
+    pub fn open(node: &Node<Svc>, ns: &Namespace, counters: Counters) -> Result<Self> {
+        let topic = Topic::<T>::open(node, ns)?;
+        let publisher = topic.publisher()?;
+        let notifier = topic.notifier()?;
+        Ok(Self {
+            publisher,
+            notifier,
+            topic,
+            seq: 0,
+            counters,
+        })
+    }
+
+    /// Numbers, sends and announces `value`; returns the sequence number it was given.
+    pub fn publish(&mut self, mut value: T) -> Result<u64> {
+        let seq = self.seq + 1;
+        value.header_mut().seq = seq;
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .with_context(|| format!("loaning a sample on {}", self.topic.service_name()))?;
+        sample
+            .write_payload(value)
+            .send()
+            .with_context(|| format!("sending on {}", self.topic.service_name()))?;
+        self.seq = seq;
+        self.counters.add_published(T::TOPIC);
+        self.notifier
+            .notify()
+            .with_context(|| format!("notifying on {}", self.topic.service_name()))?;
+        Ok(seq)
+    }
+
+    /// Messages published so far (= the last sequence number).
+    pub fn published(&self) -> u64 {
+        self.seq
+    }
+
+    /// The open topic.
+    pub fn topic(&self) -> &Topic<T> {
+        &self.topic
+    }
+
+    /// Subscribers currently registered with the topic.
+    pub fn subscriber_count(&self) -> usize {
+        self.topic.number_of_subscribers()
+    }
+}
+
+impl<T: FixedMessage> Connectable for TopicPublisher<T> {
+    fn topic_id(&self) -> TopicId {
+        T::TOPIC
+    }
+    fn peer_count(&self) -> usize {
+        self.topic
+            .number_of_subscribers()
+            .min(self.topic.number_of_listeners())
+    }
+    fn update_connections(&self) -> Result<()> {
+        self.publisher
+            .update_connections()
+            .with_context(|| format!("connecting on {}", self.topic.service_name()))?;
+        self.notifier
+            .update_connections()
+            .with_context(|| format!("connecting on {}", self.topic.service_name()))
+    }
+}
+
+/// Receives fixed-size messages of type `T` from `T::TOPIC`.
+#[derive(Debug)]
+pub struct TopicSubscriber<T: FixedMessage> {
+    subscriber: Subscriber<Svc, T, ()>,
+    listener: Rc<Listener<Svc>>,
+    topic: Topic<T>,
+    received: u64,
+    seq: SeqTracker,
+    counters: Counters,
+}
+
+impl<T: FixedMessage> TopicSubscriber<T> {
+    /// Opens `T::TOPIC` in `ns` and creates the subscriber and its listener.
+    pub fn open(node: &Node<Svc>, ns: &Namespace, counters: Counters) -> Result<Self> {
+        let topic = Topic::<T>::open(node, ns)?;
+        let subscriber = topic.subscriber()?;
+        let listener = Rc::new(topic.listener()?);
+        Ok(Self {
+            subscriber,
+            listener,
+            topic,
+            received: 0,
+            seq: SeqTracker::default(),
+            counters,
+        })
+    }
+
+    fn take(&mut self) -> Result<Option<Sample<Svc, T, ()>>> {
+        let sample = self
+            .subscriber
+            .receive()
+            .with_context(|| format!("receiving on {}", self.topic.service_name()))?;
+        if let Some(s) = &sample {
+            self.received += 1;
+            self.counters.add_received(T::TOPIC);
+            self.seq.observe(s.origin(), s.payload().header().seq);
+        }
+        Ok(sample)
+    }
+
+    /// Takes the next message, if any (copied out of shared memory).
+    pub fn try_recv(&mut self) -> Result<Option<T>> {
+        Ok(self.take()?.map(|s| *s.payload()))
+    }
+
+    /// Hands every pending message to `f`, in order; returns how many there were.
+    pub fn drain(&mut self, mut f: impl FnMut(&T)) -> Result<usize> {
+        let mut n = 0;
+        while let Some(sample) = self.take()? {
+            f(sample.payload());
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// Messages received so far.
+    pub fn received(&self) -> u64 {
+        self.received
+    }
+
+    /// Messages missing between consecutive sequence numbers of the same publisher (0 unless
+    /// something was lost).
+    pub fn seq_gaps(&self) -> u64 {
+        self.seq.gaps
+    }
+
+    /// The open topic.
+    pub fn topic(&self) -> &Topic<T> {
+        &self.topic
+    }
+}
+
+impl<T: FixedMessage> Attachable for TopicSubscriber<T> {
+    fn topic_id(&self) -> TopicId {
+        T::TOPIC
+    }
+    fn listener(&self) -> Rc<Listener<Svc>> {
+        Rc::clone(&self.listener)
+    }
+}
+
+/// Publishes slice messages: a user header `H` followed by `[E]` (`E = H::Element`).
+#[derive(Debug)]
+pub struct SlicePublisher<
+    H: SliceHeader<Element = E>,
+    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
+> {
+    publisher: Publisher<Svc, [E], H>,
+    notifier: Notifier<Svc>,
+    topic: SliceTopic<H>,
+    seq: u64,
+    counters: Counters,
+}
+
+impl<H, E> SlicePublisher<H, E>
+where
+    H: SliceHeader<Element = E>,
+    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
+{
+    /// Opens `H::TOPIC` in `ns` and creates the publisher and notifier.
+    pub fn open(node: &Node<Svc>, ns: &Namespace, counters: Counters) -> Result<Self> {
+        let topic = SliceTopic::<H>::open(node, ns)?;
+        let publisher = topic.publisher()?;
+        let notifier = topic.notifier()?;
+        Ok(Self {
+            publisher,
+            notifier,
+            topic,
+            seq: 0,
+            counters,
+        })
+    }
+
+    /// Numbers `header`, copies `elements` into a loaned slice, sends and announces it;
+    /// returns the sequence number. The data segment grows by powers of two as needed.
+    pub fn publish(&mut self, mut header: H, elements: &[E]) -> Result<u64> {
+        let seq = self.seq + 1;
+        header.header_mut().seq = seq;
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(elements.len())
+            .with_context(|| {
+                format!(
+                    "loaning a slice of {} on {}",
+                    elements.len(),
+                    self.topic.service_name()
+                )
+            })?;
+        *sample.user_header_mut() = header;
+        sample
+            .write_from_slice(elements)
+            .send()
+            .with_context(|| format!("sending on {}", self.topic.service_name()))?;
+        self.seq = seq;
+        self.counters.add_published(H::TOPIC);
+        self.notifier
+            .notify()
+            .with_context(|| format!("notifying on {}", self.topic.service_name()))?;
+        Ok(seq)
+    }
+
+    /// Messages published so far (= the last sequence number).
+    pub fn published(&self) -> u64 {
+        self.seq
+    }
+
+    /// The open topic.
+    pub fn topic(&self) -> &SliceTopic<H> {
+        &self.topic
+    }
+
+    /// Subscribers currently registered with the topic.
+    pub fn subscriber_count(&self) -> usize {
+        self.topic.number_of_subscribers()
+    }
+}
+
+impl<H, E> Connectable for SlicePublisher<H, E>
+where
+    H: SliceHeader<Element = E>,
+    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
+{
+    fn topic_id(&self) -> TopicId {
+        H::TOPIC
+    }
+    fn peer_count(&self) -> usize {
+        self.topic
+            .number_of_subscribers()
+            .min(self.topic.number_of_listeners())
+    }
+    fn update_connections(&self) -> Result<()> {
+        self.publisher
+            .update_connections()
+            .with_context(|| format!("connecting on {}", self.topic.service_name()))?;
+        self.notifier
+            .update_connections()
+            .with_context(|| format!("connecting on {}", self.topic.service_name()))
+    }
+}
+
+/// A received slice message, still in shared memory; dropping it returns the sample.
+#[derive(Debug)]
+pub struct SliceSample<H: SliceHeader<Element = E>, E: ZeroCopySend + core::fmt::Debug + 'static>(
+    Sample<Svc, [E], H>,
+);
+
+impl<H, E> SliceSample<H, E>
+where
+    H: SliceHeader<Element = E>,
+    E: ZeroCopySend + core::fmt::Debug + 'static,
+{
+    /// The user header.
+    pub fn header(&self) -> &H {
+        self.0.user_header()
+    }
+
+    /// The elements.
+    pub fn elements(&self) -> &[E] {
+        self.0.payload()
+    }
+}
+
+/// Receives slice messages: a user header `H` followed by `[E]` (`E = H::Element`).
+#[derive(Debug)]
+pub struct SliceSubscriber<H: SliceHeader<Element = E>, E: ZeroCopySend + core::fmt::Debug + 'static>
+{
+    subscriber: Subscriber<Svc, [E], H>,
+    listener: Rc<Listener<Svc>>,
+    topic: SliceTopic<H>,
+    received: u64,
+    seq: SeqTracker,
+    counters: Counters,
+}
+
+impl<H, E> SliceSubscriber<H, E>
+where
+    H: SliceHeader<Element = E>,
+    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
+{
+    /// Opens `H::TOPIC` in `ns` and creates the subscriber and its listener.
+    pub fn open(node: &Node<Svc>, ns: &Namespace, counters: Counters) -> Result<Self> {
+        let topic = SliceTopic::<H>::open(node, ns)?;
+        let subscriber = topic.subscriber()?;
+        let listener = Rc::new(topic.listener()?);
+        Ok(Self {
+            subscriber,
+            listener,
+            topic,
+            received: 0,
+            seq: SeqTracker::default(),
+            counters,
+        })
+    }
+
+    /// Takes the next message, if any, without copying it out of shared memory.
+    pub fn try_recv(&mut self) -> Result<Option<SliceSample<H, E>>> {
+        let sample = self
+            .subscriber
+            .receive()
+            .with_context(|| format!("receiving on {}", self.topic.service_name()))?;
+        Ok(sample.map(|s| {
+            self.received += 1;
+            self.counters.add_received(H::TOPIC);
+            self.seq.observe(s.origin(), s.user_header().header().seq);
+            SliceSample(s)
+        }))
+    }
+
+    /// Hands every pending message to `f` as `(&header, &[elements])`, in order; returns how
+    /// many there were.
+    pub fn drain(&mut self, mut f: impl FnMut(&H, &[E])) -> Result<usize> {
+        let mut n = 0;
+        while let Some(sample) = self.try_recv()? {
+            f(sample.header(), sample.elements());
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// Messages received so far.
+    pub fn received(&self) -> u64 {
+        self.received
+    }
+
+    /// Messages missing between consecutive sequence numbers of the same publisher.
+    pub fn seq_gaps(&self) -> u64 {
+        self.seq.gaps
+    }
+
+    /// The open topic.
+    pub fn topic(&self) -> &SliceTopic<H> {
+        &self.topic
+    }
+}
+
+impl<H, E> Attachable for SliceSubscriber<H, E>
+where
+    H: SliceHeader<Element = E>,
+    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
+{
+    fn topic_id(&self) -> TopicId {
+        H::TOPIC
+    }
+    fn listener(&self) -> Rc<Listener<Svc>> {
+        Rc::clone(&self.listener)
+    }
+}

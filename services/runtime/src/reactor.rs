@@ -1,0 +1,291 @@
+//! The event loop's wait: an iceoryx2 `WaitSet` over the listeners of several subscribers.
+
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use ipc_types::{Svc, TopicId};
+
+use crate::ports::Attachable;
+
+/// Identifies one attachment of a [`Reactor`], as returned by [`Reactor::attach`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct AttachmentKey(u8);
+
+impl AttachmentKey {
+    /// The attachment's position (0 for the first one attached).
+    pub fn index(self) -> usize {
+        self.0 as usize
+    }
+}
+
+/// The set of attachments that fired in one wake-up.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReadySet(u64);
+
+impl ReadySet {
+    /// True if `key` fired.
+    pub fn contains(self, key: AttachmentKey) -> bool {
+        self.0 & (1u64 << key.0) != 0
+    }
+
+    /// True if nothing fired.
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+
+    /// Number of attachments that fired.
+    pub fn len(self) -> usize {
+        self.0.count_ones() as usize
+    }
+
+    /// The attachments that fired, in attachment order.
+    pub fn iter(self) -> impl Iterator<Item = AttachmentKey> {
+        (0..Reactor::CAPACITY as u8)
+            .filter(move |i| self.0 & (1u64 << i) != 0)
+            .map(AttachmentKey)
+    }
+
+    fn insert(&mut self, key: AttachmentKey) {
+        self.0 |= 1u64 << key.0;
+    }
+}
+
+/// Why [`Reactor::wait`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// These attachments have new messages: drain their subscribers.
+    Ready(ReadySet),
+    /// The timeout or deadline passed with no message.
+    Timeout,
+    /// SIGINT or SIGTERM was received (iceoryx2 catches both): leave the loop.
+    Terminate,
+}
+
+impl Wake {
+    /// True for [`Wake::Terminate`].
+    pub fn is_terminate(&self) -> bool {
+        matches!(self, Wake::Terminate)
+    }
+
+    /// True if `key` fired.
+    pub fn has(&self, key: AttachmentKey) -> bool {
+        match self {
+            Wake::Ready(set) => set.contains(key),
+            _ => false,
+        }
+    }
+}
+
+struct Attachment {
+    id: WaitSetAttachmentId<Svc>,
+    listener: Rc<Listener<Svc>>,
+    topic: TopicId,
+}
+
+/// Waits, without polling, until one of several subscribers has news, a timeout passes, or a
+/// termination signal arrives.
+///
+/// Each subscriber's *listener* (the paired event service that its publishers notify after
+/// every send) is attached to one iceoryx2 `WaitSet`. On wake-up the reactor consumes the
+/// listeners' notifications and reports which attachments fired; the caller then drains those
+/// subscribers until empty. Because publishers notify *after* sending, every message whose
+/// notification was consumed is already visible to the drain, so nothing is missed; at worst
+/// a later wake-up finds an empty subscriber.
+pub struct Reactor {
+    // Field order matters for drop: the guards borrow the waitset and the listeners, so they
+    // are dropped first (see also `Drop`).
+    guards: Vec<WaitSetGuard<'static, 'static, Svc>>,
+    attachments: Vec<Attachment>,
+    waitset: Box<WaitSet<Svc>>,
+}
+
+impl core::fmt::Debug for Reactor {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Reactor")
+            .field(
+                "attachments",
+                &self.attachments.iter().map(|a| a.topic).collect::<Vec<_>>(),
+            )
+            .finish()
+    }
+}
+
+impl Reactor {
+    /// Maximum number of attachments.
+    pub const CAPACITY: usize = 64;
+
+    /// How long before a deadline [`wait_until`](Self::wait_until) stops sleeping in the
+    /// `WaitSet` and spins instead.
+    pub const SPIN_WINDOW: Duration = Duration::from_millis(1);
+
+    /// An empty reactor (stops on SIGINT/SIGTERM).
+    pub fn new() -> Result<Self> {
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<Svc>()
+            .map_err(|e| anyhow::anyhow!("creating the WaitSet: {e:?}"))?;
+        Ok(Self {
+            guards: Vec::new(),
+            attachments: Vec::new(),
+            waitset: Box::new(waitset),
+        })
+    }
+
+    /// Attaches a subscriber's listener; the returned key identifies it in [`Wake::Ready`].
+    pub fn attach(&mut self, subscriber: &impl Attachable) -> Result<AttachmentKey> {
+        if self.attachments.len() >= Self::CAPACITY {
+            bail!("a Reactor holds at most {} attachments", Self::CAPACITY);
+        }
+        let listener = subscriber.listener();
+        if self
+            .attachments
+            .iter()
+            .any(|a| Rc::ptr_eq(&a.listener, &listener))
+        {
+            bail!("topic {} is already attached", subscriber.topic_id());
+        }
+        // SAFETY: the guard borrows the WaitSet and the Listener. Both live on the heap (Box,
+        // Rc) at addresses that never change, and both are owned by `self`: the Rc clone is
+        // kept in `self.attachments`, and the Box in `self.waitset`. `Drop` drops every guard
+        // before either of them, and no guard is ever handed out, so the borrows never
+        // outlive their referents even though their lifetimes are written as 'static.
+        let waitset: &'static WaitSet<Svc> = unsafe { &*(self.waitset.as_ref() as *const _) };
+        let listener_ref: &'static Listener<Svc> = unsafe { &*Rc::as_ptr(&listener) };
+        let guard = waitset
+            .attach_notification(listener_ref)
+            .map_err(|e| anyhow::anyhow!("{e:?}"))
+            .with_context(|| format!("attaching topic {}", subscriber.topic_id()))?;
+        let key = AttachmentKey(self.attachments.len() as u8);
+        self.attachments.push(Attachment {
+            id: WaitSetAttachmentId::from_guard(&guard),
+            listener,
+            topic: subscriber.topic_id(),
+        });
+        self.guards.push(guard);
+        Ok(key)
+    }
+
+    /// Number of attachments.
+    pub fn len(&self) -> usize {
+        self.attachments.len()
+    }
+
+    /// True if nothing is attached (waiting would then be an error).
+    pub fn is_empty(&self) -> bool {
+        self.attachments.is_empty()
+    }
+
+    /// The topic of an attachment.
+    pub fn topic_of(&self, key: AttachmentKey) -> Option<TopicId> {
+        self.attachments.get(key.index()).map(|a| a.topic)
+    }
+
+    /// Blocks until an attachment fires, `timeout` passes (`None`: wait forever), or a
+    /// termination signal arrives. The `WaitSet` rounds timeouts up to whole milliseconds.
+    pub fn wait(&mut self, timeout: Option<Duration>) -> Result<Wake> {
+        let deadline = timeout.and_then(|t| Instant::now().checked_add(t));
+        loop {
+            let remaining = match deadline {
+                None => Duration::MAX,
+                Some(d) => d.saturating_duration_since(Instant::now()),
+            };
+            match self.wait_once(remaining)? {
+                // An EINTR from an unrelated signal: wait again. A SIGINT/SIGTERM is reported
+                // as TerminationRequest by the next call.
+                None => continue,
+                Some(Wake::Timeout) if deadline.is_none() => continue,
+                Some(wake) => return Ok(wake),
+            }
+        }
+    }
+
+    /// Like [`wait`](Self::wait) but until an absolute instant, with sub-millisecond precision.
+    ///
+    /// The `WaitSet` (epoll) rounds timeouts up to whole milliseconds and wakes late by the
+    /// scheduler's latency, so this sleeps in the `WaitSet` only until about
+    /// [`SPIN_WINDOW`](Self::SPIN_WINDOW) (≤ 2 ms) before `deadline`, then spins, polling the
+    /// `WaitSet` with a zero timeout so that messages and signals are still reported at once.
+    /// Returns [`Wake::Timeout`] no earlier than `deadline`.
+    pub fn wait_until(&mut self, deadline: Instant) -> Result<Wake> {
+        loop {
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(Wake::Timeout);
+            }
+            let remaining = deadline - now;
+            // Whole milliseconds that end at least SPIN_WINDOW before the deadline.
+            let sleep_ms = remaining.saturating_sub(Self::SPIN_WINDOW).as_millis() as u64;
+            let timeout = Duration::from_millis(sleep_ms);
+            match self.wait_once(timeout)? {
+                None | Some(Wake::Timeout) => {
+                    if sleep_ms == 0 {
+                        std::hint::spin_loop();
+                    }
+                }
+                Some(wake) => return Ok(wake),
+            }
+        }
+    }
+
+    /// One `WaitSet` call. `None` means interrupted by a signal that is not a termination
+    /// request.
+    fn wait_once(&mut self, timeout: Duration) -> Result<Option<Wake>> {
+        if self.attachments.is_empty() {
+            bail!("Reactor::wait with nothing attached would never wake");
+        }
+        if crate::termination_requested() {
+            return Ok(Some(Wake::Terminate));
+        }
+        let mut fired = ReadySet::default();
+        let attachments = &self.attachments;
+        let mut callback_error = None;
+        let result = self
+            .waitset
+            .wait_and_process_once_with_timeout(
+                |id| {
+                    if let Some(i) = attachments.iter().position(|a| a.id == id) {
+                        fired.insert(AttachmentKey(i as u8));
+                        // Consume the notifications so the WaitSet does not fire again for them.
+                        if let Err(e) = attachments[i].listener.try_wait(|_| {}) {
+                            callback_error = Some(anyhow::anyhow!(
+                                "consuming notifications of topic {}: {e:?}",
+                                attachments[i].topic
+                            ));
+                            return CallbackProgression::Stop;
+                        }
+                    }
+                    CallbackProgression::Continue
+                },
+                timeout,
+            )
+            .map_err(|e| anyhow::anyhow!("WaitSet wait failed: {e:?}"))?;
+        if let Some(e) = callback_error {
+            return Err(e);
+        }
+        Ok(match result {
+            WaitSetRunResult::TerminationRequest => {
+                crate::note_termination();
+                Some(Wake::Terminate)
+            }
+            WaitSetRunResult::Interrupt => None,
+            WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => {
+                if fired.is_empty() {
+                    Some(Wake::Timeout)
+                } else {
+                    Some(Wake::Ready(fired))
+                }
+            }
+        })
+    }
+}
+
+impl Drop for Reactor {
+    fn drop(&mut self) {
+        // Detach before the listeners and the WaitSet go away.
+        self.guards.clear();
+    }
+}

@@ -1,0 +1,529 @@
+//! Tests that go through iceoryx2 shared memory: threads of one process, each with its own
+//! node, and a unique run id per test so that parallel tests never share a service.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command as Process, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Result};
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use ipc_types::{
+    Command, GroundTruthHeader, Header, Measurement, Namespace, PlanHeader, PlanSegmentWire,
+    PoseSampleWire, Svc, TopicId,
+};
+use stc_runtime::{Reactor, Runtime, Wake};
+
+const CONNECT: Duration = Duration::from_secs(10);
+const STALL: Duration = Duration::from_secs(10);
+
+fn unique_ns(test: &str) -> Namespace {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos();
+    Namespace::new(format!("t-{test}-{}-{nanos}", std::process::id()), 0).unwrap()
+}
+
+fn median(v: &mut [Duration]) -> Duration {
+    v.sort();
+    v[v.len() / 2]
+}
+
+#[test]
+fn ping_pong_measurement_command_through_the_reactor() {
+    const N: u64 = 500;
+    let ns = unique_ns("pingpong");
+
+    let ns_s = ns.clone();
+    let scheduler = thread::spawn(move || -> Result<()> {
+        let rt = Runtime::new("test-scheduler", ns_s)?;
+        let mut measurements = rt.subscriber::<Measurement>()?;
+        let mut commands = rt.publisher::<Command>()?;
+        let mut reactor = Reactor::new()?;
+        let key = reactor.attach(&measurements)?;
+        assert!(rt.wait_for_subscribers(&commands, 1, CONNECT)?);
+        let mut expected = 1u64;
+        while expected <= N {
+            match reactor.wait(Some(STALL))? {
+                Wake::Ready(ready) => {
+                    assert!(ready.contains(key));
+                    let mut got = Vec::new();
+                    measurements.drain(|m| got.push(*m))?;
+                    for m in got {
+                        assert_eq!(m.header.seq, expected, "measurement seq");
+                        assert_eq!(m.update_index, expected);
+                        assert_eq!(m.x, expected as f64);
+                        let seq = commands.publish(Command {
+                            header: Header::at(m.header.t_ns),
+                            update_index: m.update_index,
+                            v: 2.0 * m.x,
+                            w: -m.x,
+                            ..Default::default()
+                        })?;
+                        assert_eq!(seq, expected, "command seq");
+                        expected += 1;
+                    }
+                }
+                other => bail!("scheduler: unexpected {other:?}"),
+            }
+        }
+        assert_eq!(measurements.received(), N);
+        assert_eq!(measurements.seq_gaps(), 0);
+        assert_eq!(rt.counters().received_on(TopicId::Measurement), N);
+        assert_eq!(rt.counters().published_on(TopicId::Command), N);
+        Ok(())
+    });
+
+    let robot = thread::spawn(move || -> Result<Vec<Duration>> {
+        let rt = Runtime::new("test-robot", ns)?;
+        let mut commands = rt.subscriber::<Command>()?;
+        let mut measurements = rt.publisher::<Measurement>()?;
+        let mut reactor = Reactor::new()?;
+        let key = reactor.attach(&commands)?;
+        assert!(rt.wait_for_subscribers(&measurements, 1, CONNECT)?);
+        let mut rtts = Vec::with_capacity(N as usize);
+        for i in 1..=N {
+            let t0 = Instant::now();
+            let seq = measurements.publish(Measurement {
+                header: Header::at(i as i64 * 1000),
+                sample_time_ns: i as i64 * 1000,
+                x: i as f64,
+                update_index: i,
+                ..Default::default()
+            })?;
+            assert_eq!(seq, i);
+            let reply = loop {
+                match reactor.wait(Some(STALL))? {
+                    Wake::Ready(ready) => {
+                        assert!(ready.contains(key));
+                        if let Some(c) = commands.try_recv()? {
+                            break c;
+                        }
+                    }
+                    other => bail!("robot: unexpected {other:?}"),
+                }
+            };
+            rtts.push(t0.elapsed());
+            assert_eq!(reply.header.seq, i);
+            assert_eq!(reply.update_index, i);
+            assert_eq!(reply.v, 2.0 * i as f64);
+            assert!(reply.is_finite());
+            assert!(commands.try_recv()?.is_none(), "exactly one reply");
+        }
+        assert_eq!(commands.seq_gaps(), 0);
+        assert_eq!(measurements.published(), N);
+        let status = rt.status(
+            ipc_types::ServiceId::Plant,
+            ipc_types::ServiceState::Done,
+            0,
+        );
+        assert_eq!(status.published[TopicId::Measurement.index()], N);
+        assert_eq!(status.received[TopicId::Command.index()], N);
+        Ok(rtts)
+    });
+
+    let mut rtts = robot.join().unwrap().unwrap();
+    scheduler.join().unwrap().unwrap();
+    eprintln!(
+        "ping-pong: {N} round trips, median {:?}, max {:?}",
+        median(&mut rtts),
+        rtts.last().unwrap()
+    );
+}
+
+fn pose(i: usize) -> PoseSampleWire {
+    PoseSampleWire {
+        t_ns: i as i64 * 1_000_000,
+        x: i as f64 * 0.5,
+        y: -(i as f64),
+        theta: (i as f64 * 1e-3).sin(),
+    }
+}
+
+#[test]
+fn slice_of_100k_samples_round_trips_intact() {
+    const LENS: [usize; 4] = [10, 100_000, 3, 65_537];
+    let ns = unique_ns("slice");
+    let ready = Arc::new(AtomicBool::new(false));
+
+    let ns_p = ns.clone();
+    let publisher = thread::spawn(move || -> Result<()> {
+        let rt = Runtime::new("test-plant", ns_p)?;
+        let mut gt = rt.slice_publisher::<GroundTruthHeader>()?;
+        assert!(rt.wait_for_subscribers(&gt, 1, CONNECT)?);
+        for (k, len) in LENS.iter().enumerate() {
+            let samples: Vec<PoseSampleWire> = (0..*len).map(pose).collect();
+            let header = GroundTruthHeader {
+                header: Header::at(k as i64),
+                update_index: k as u64,
+                interval_start_ns: 0,
+                interval_end_ns: samples.last().unwrap().t_ns,
+                is_final: (k + 1 == LENS.len()) as u8,
+            };
+            assert_eq!(gt.publish(header, &samples)?, k as u64 + 1);
+        }
+        Ok(())
+    });
+
+    let subscriber = thread::spawn(move || -> Result<()> {
+        let rt = Runtime::new("test-monitor", ns)?;
+        let mut gt = rt.slice_subscriber::<GroundTruthHeader>()?;
+        let mut reactor = Reactor::new()?;
+        reactor.attach(&gt)?;
+        ready.store(true, Ordering::Relaxed);
+        let mut k = 0usize;
+        while k < LENS.len() {
+            match reactor.wait(Some(STALL))? {
+                Wake::Ready(_) => {
+                    gt.drain(|h, samples| {
+                        assert_eq!(h.header.seq, k as u64 + 1);
+                        assert_eq!(h.update_index, k as u64);
+                        assert_eq!(samples.len(), LENS[k]);
+                        assert_eq!(h.is_final, (k + 1 == LENS.len()) as u8);
+                        for (i, s) in samples.iter().enumerate() {
+                            assert_eq!(*s, pose(i), "sample {i} of message {k}");
+                        }
+                        k += 1;
+                    })?;
+                }
+                other => bail!("monitor: unexpected {other:?}"),
+            }
+        }
+        assert_eq!(gt.seq_gaps(), 0);
+        Ok(())
+    });
+
+    publisher.join().unwrap().unwrap();
+    subscriber.join().unwrap().unwrap();
+}
+
+#[test]
+fn blocking_back_pressure_loses_nothing() {
+    let buffer = TopicId::Measurement.qos().subscriber_buffer;
+    let total = 10 * buffer as u64;
+    let ns = unique_ns("backpressure");
+    let draining = Arc::new(AtomicBool::new(false));
+
+    let ns_p = ns.clone();
+    let draining_p = Arc::clone(&draining);
+    let publisher = thread::spawn(move || -> Result<()> {
+        let rt = Runtime::new("test-bp-pub", ns_p)?;
+        let mut p = rt.publisher::<Measurement>()?;
+        assert!(rt.wait_for_subscribers(&p, 1, CONNECT)?);
+        for i in 1..=total {
+            p.publish(Measurement {
+                header: Header::at(i as i64),
+                update_index: i,
+                ..Default::default()
+            })?;
+            if i == buffer as u64 + 1 {
+                // The subscriber's buffer holds `buffer` samples: this one could only be
+                // delivered after the subscriber started taking samples.
+                assert!(
+                    draining_p.load(Ordering::SeqCst),
+                    "publish {i} returned before the subscriber drained: it did not block"
+                );
+            }
+        }
+        Ok(())
+    });
+
+    let subscriber = thread::spawn(move || -> Result<()> {
+        let rt = Runtime::new("test-bp-sub", ns)?;
+        let mut s = rt.subscriber::<Measurement>()?;
+        let mut reactor = Reactor::new()?;
+        reactor.attach(&s)?;
+        // Let the publisher fill the buffer and block.
+        thread::sleep(Duration::from_millis(300));
+        draining.store(true, Ordering::SeqCst);
+        let mut expected = 1u64;
+        while expected <= total {
+            match reactor.wait(Some(STALL))? {
+                Wake::Ready(_) => {
+                    s.drain(|m| {
+                        assert_eq!(m.header.seq, expected);
+                        expected += 1;
+                    })?;
+                }
+                other => bail!("subscriber: unexpected {other:?} at {expected}"),
+            }
+        }
+        assert_eq!(s.received(), total);
+        assert_eq!(s.seq_gaps(), 0);
+        Ok(())
+    });
+
+    publisher.join().unwrap().unwrap();
+    subscriber.join().unwrap().unwrap();
+}
+
+#[test]
+fn deadline_wait_is_not_early_and_close() {
+    let ns = unique_ns("deadline");
+    let rt = Runtime::new("test-deadline", ns).unwrap();
+    let s = rt.subscriber::<Command>().unwrap();
+    let mut reactor = Reactor::new().unwrap();
+    reactor.attach(&s).unwrap();
+
+    let mut late = Vec::new();
+    for offset_us in [300u64, 1_500, 2_700, 5_300, 12_700, 300, 900, 4_100] {
+        let deadline = Instant::now() + Duration::from_micros(offset_us);
+        let wake = reactor.wait_until(deadline).unwrap();
+        let now = Instant::now();
+        assert_eq!(wake, Wake::Timeout);
+        assert!(now >= deadline, "woke {:?} early", deadline - now);
+        let lateness = now - deadline;
+        assert!(lateness < Duration::from_millis(20), "{lateness:?} late");
+        late.push(lateness);
+    }
+    // A deadline in the past returns at once.
+    assert_eq!(
+        reactor.wait_until(Instant::now()).unwrap(),
+        Wake::Timeout
+    );
+    // A plain timeout.
+    let t0 = Instant::now();
+    assert_eq!(
+        reactor.wait(Some(Duration::from_millis(3))).unwrap(),
+        Wake::Timeout
+    );
+    assert!(t0.elapsed() >= Duration::from_millis(3));
+    eprintln!(
+        "deadline wait: median lateness {:?}, max {:?}",
+        median(&mut late),
+        late.last().unwrap()
+    );
+}
+
+#[test]
+fn deadline_wait_still_reports_messages() {
+    let ns = unique_ns("deadline-msg");
+    let rt = Runtime::new("test-deadline-msg", ns).unwrap();
+    let mut s = rt.subscriber::<Command>().unwrap();
+    let mut p = rt.publisher::<Command>().unwrap();
+    let mut reactor = Reactor::new().unwrap();
+    let key = reactor.attach(&s).unwrap();
+    assert!(rt.wait_for_subscribers(&p, 1, CONNECT).unwrap());
+    p.publish(Command::default()).unwrap();
+    let wake = reactor
+        .wait_until(Instant::now() + Duration::from_secs(5))
+        .unwrap();
+    assert!(wake.has(key), "{wake:?}");
+    assert_eq!(s.try_recv().unwrap().unwrap().header.seq, 1);
+    // Notifications were consumed: the next wait times out.
+    assert_eq!(
+        reactor.wait(Some(Duration::from_millis(2))).unwrap(),
+        Wake::Timeout
+    );
+}
+
+#[test]
+fn late_plan_subscriber_gets_the_latest_plan() {
+    let ns = unique_ns("plan-history");
+    let rt = Runtime::new("test-plan", ns).unwrap();
+    let mut plans = rt.slice_publisher::<PlanHeader>().unwrap();
+    for version in 1..=2u64 {
+        let segments = vec![
+            PlanSegmentWire {
+                duration_ns: 1_000_000_000,
+                v: version as f64,
+                w: 0.0,
+            };
+            version as usize
+        ];
+        plans
+            .publish(
+                PlanHeader {
+                    version,
+                    segment_count: segments.len() as u32,
+                    ..Default::default()
+                },
+                &segments,
+            )
+            .unwrap();
+    }
+    let mut late = rt.slice_subscriber::<PlanHeader>().unwrap();
+    assert!(rt.wait_for_subscribers(&plans, 1, CONNECT).unwrap());
+    let sample = late.try_recv().unwrap().expect("history delivers the latest plan");
+    assert_eq!(sample.header().version, 2);
+    assert_eq!(sample.header().header.seq, 2);
+    assert_eq!(sample.elements().len(), 2);
+    assert!(sample.elements().iter().all(|s| s.v == 2.0));
+    drop(sample);
+    assert!(late.try_recv().unwrap().is_none(), "history is 1");
+}
+
+#[test]
+fn wait_for_subscribers_times_out_without_peers() {
+    let ns = unique_ns("no-peers");
+    let rt = Runtime::new("test-no-peers", ns).unwrap();
+    let p = rt.publisher::<Measurement>().unwrap();
+    let t0 = Instant::now();
+    assert!(!rt
+        .wait_for_subscribers(&p, 1, Duration::from_millis(20))
+        .unwrap());
+    assert!(t0.elapsed() >= Duration::from_millis(20));
+}
+
+#[test]
+fn two_namespaces_do_not_see_each_other() {
+    let a = Runtime::new("test-ns-a", unique_ns("ns-a")).unwrap();
+    let b = Runtime::new("test-ns-b", unique_ns("ns-b")).unwrap();
+    let mut pa = a.publisher::<Measurement>().unwrap();
+    let mut sb = b.subscriber::<Measurement>().unwrap();
+    assert_eq!(pa.subscriber_count(), 0);
+    pa.publish(Measurement::default()).unwrap();
+    assert!(sb.try_recv().unwrap().is_none());
+}
+
+// ---- child processes: signals and crashes must not touch this test process ----
+
+const CHILD_ENV: &str = "STC_RUNTIME_TEST_CHILD";
+
+fn spawn_child(test: &str, ns: &Namespace) -> std::process::Child {
+    Process::new(std::env::current_exe().unwrap())
+        .args(["--exact", test, "--ignored", "--nocapture", "--test-threads=1"])
+        .env(CHILD_ENV, &ns.run_id)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap()
+}
+
+fn read_line_starting(
+    lines: &mut impl Iterator<Item = std::io::Result<String>>,
+    prefix: &str,
+) -> String {
+    for line in lines {
+        let line = line.unwrap();
+        if let Some(rest) = line.strip_prefix(prefix) {
+            return rest.trim().to_string();
+        }
+    }
+    panic!("child ended before printing {prefix:?}");
+}
+
+fn wait_child(child: &mut std::process::Child, timeout: Duration) -> std::process::ExitStatus {
+    let t0 = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        if t0.elapsed() > timeout {
+            child.kill().ok();
+            panic!("child did not exit within {timeout:?}");
+        }
+        thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Child of `sigterm_stops_a_blocked_reactor`: blocks in `Reactor::wait(None)`.
+#[test]
+#[ignore = "run as a child process by sigterm_stops_a_blocked_reactor"]
+fn child_blocks_in_reactor() {
+    let Ok(run_id) = std::env::var(CHILD_ENV) else {
+        return;
+    };
+    let rt = Runtime::new("test-sigterm-child", Namespace::new(run_id, 0).unwrap()).unwrap();
+    let s = rt.subscriber::<Command>().unwrap();
+    let mut reactor = Reactor::new().unwrap();
+    reactor.attach(&s).unwrap();
+    // The test harness runs this on a thread of its own; print the thread id so the parent
+    // can direct the signal at the thread that sits in epoll, as in a one-thread service.
+    let tid = unsafe { libc::syscall(libc::SYS_gettid) };
+    println!("READY {tid}");
+    let wake = reactor.wait(None).unwrap();
+    println!("WOKE {wake:?}");
+    assert_eq!(wake, Wake::Terminate);
+    // The signal is remembered.
+    assert!(stc_runtime::termination_requested());
+    assert_eq!(
+        reactor.wait(Some(Duration::from_secs(5))).unwrap(),
+        Wake::Terminate
+    );
+    println!("TERMINATED");
+}
+
+#[test]
+fn sigterm_stops_a_blocked_reactor() {
+    let ns = unique_ns("sigterm");
+    let mut child = spawn_child("child_blocks_in_reactor", &ns);
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let tid: i64 = read_line_starting(&mut lines, "READY").parse().unwrap();
+    // Let it reach epoll_wait.
+    thread::sleep(Duration::from_millis(100));
+    let pid = child.id() as i64;
+    let rc = unsafe { libc::syscall(libc::SYS_tgkill, pid, tid, libc::SIGTERM) };
+    assert_eq!(rc, 0, "tgkill failed");
+    assert_eq!(read_line_starting(&mut lines, "WOKE"), "Terminate");
+    read_line_starting(&mut lines, "TERMINATED");
+    let status = wait_child(&mut child, Duration::from_secs(10));
+    assert!(status.success(), "{status:?}");
+}
+
+/// Child of `dead_node_is_cleaned_up_after_sigkill`: holds a publisher until killed.
+#[test]
+#[ignore = "run as a child process by dead_node_is_cleaned_up_after_sigkill"]
+fn child_holds_a_publisher() {
+    let Ok(run_id) = std::env::var(CHILD_ENV) else {
+        return;
+    };
+    let ns = Namespace::new(run_id, 0).unwrap();
+    let name = Runtime::node_name("victim", &ns);
+    let rt = Runtime::new(&name, ns).unwrap();
+    let mut p = rt.publisher::<Measurement>().unwrap();
+    p.publish(Measurement::default()).unwrap();
+    println!("READY");
+    let s = rt.subscriber::<Command>().unwrap();
+    let mut reactor = Reactor::new().unwrap();
+    reactor.attach(&s).unwrap();
+    let _ = reactor.wait(Some(Duration::from_secs(30)));
+}
+
+#[test]
+fn dead_node_is_cleaned_up_after_sigkill() {
+    let ns = unique_ns("sigkill");
+    let victim = Runtime::node_name("victim", &ns);
+    let mut child = spawn_child("child_holds_a_publisher", &ns);
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    read_line_starting(&mut lines, "READY");
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+
+    let config = stc_runtime::iceoryx_config();
+    let find_victim = || {
+        let mut state = None;
+        Node::<Svc>::list(&config, |n| {
+            let (is_dead, name) = match &n {
+                NodeState::Alive(v) => (false, v.details().as_ref().map(|d| d.name().to_string())),
+                NodeState::Dead(v) => (true, v.details().as_ref().map(|d| d.name().to_string())),
+                _ => (false, None),
+            };
+            if name.as_deref() == Some(victim.as_str()) {
+                state = Some(is_dead);
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        })
+        .unwrap();
+        state
+    };
+    // Dead (or already cleaned up by a node created meanwhile in a parallel test).
+    assert_ne!(find_victim(), Some(false), "victim still alive");
+    let report = stc_runtime::cleanup_dead_nodes(&config).unwrap();
+    assert_eq!(report.failed, 0, "{report:?}");
+    assert_eq!(find_victim(), None, "victim's resources remain: {report:?}");
+
+    // The victim's topic can be reopened and used.
+    let rt = Runtime::new("test-after-kill", ns).unwrap();
+    let mut p = rt.publisher::<Measurement>().unwrap();
+    let mut s = rt.subscriber::<Measurement>().unwrap();
+    assert!(rt.wait_for_subscribers(&p, 1, CONNECT).unwrap());
+    p.publish(Measurement::default()).unwrap();
+    assert_eq!(s.try_recv().unwrap().unwrap().header.seq, 1);
+}
+

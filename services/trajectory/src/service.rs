@@ -1,0 +1,36 @@
+//! The trajectory generator as an iceoryx2 process.
+
+use crate::TrajectoryLogic;
+use anyhow::Result;
+use ipc_types::messages::{PlanHeader, PlanSegmentWire, RunCommand, ServiceId, ServiceState};
+use stc_harness::stc_runtime::{Reactor, SlicePublisher};
+use stc_harness::{ServiceArgs, ServiceContext};
+
+/// Runs the generator: publishes the plan at the start, then waits for the end of the run.
+pub fn run(args: ServiceArgs) -> Result<()> {
+    let mut ctx = ServiceContext::start(ServiceId::Trajectory, args)?;
+    let mut plans =
+        SlicePublisher::<PlanHeader, PlanSegmentWire>::open(&ctx.node, &ctx.ns, ctx.counters.clone())?;
+    let mut reactor = Reactor::new()?;
+    reactor.attach(&ctx.control)?;
+    ctx.announce(ServiceState::Ready)?;
+
+    let logic = TrajectoryLogic::new(ctx.spec.plan.clone());
+    let mut started = false;
+    loop {
+        if reactor.wait(None)?.is_terminate() {
+            break;
+        }
+        let control = ctx.run_commands()?;
+        if control.contains(&RunCommand::Stop) {
+            break;
+        }
+        if !started && control.contains(&RunCommand::Start) {
+            started = true;
+            let (header, segments) = logic.message(0);
+            plans.publish(header, &segments)?;
+        }
+    }
+    ctx.announce(ServiceState::Done)?;
+    Ok(())
+}
