@@ -221,6 +221,12 @@ pub fn format_summary(s: &SystemSummary, out: &Path) -> String {
         c.channel_utilisation * 100.0,
         c.unaccounted_publishes
     ));
+    if let Some(l) = s.lateness {
+        text.push_str(&format!(
+            "lateness        p50 {:.6} s   p99 {:.6} s   max {:.6} s   ({} updates, against scheduled instants)\n",
+            l.p50_s, l.p99_s, l.max_s, l.updates
+        ));
+    }
     text.push_str(&format!("trace           {}\n", out.join("trace.mcap").display()));
     text
 }

@@ -20,7 +20,13 @@ use crate::trigger::predict_next;
 pub trait StepObserver {
     /// One update: the measured pose, the controller's decision and the record as stored
     /// in the report (the predicted next instant included).
-    fn on_update(&mut self, spec: &RunSpec, measured: Pose, decision: &ControlDecision, record: &UpdateRecord) {
+    fn on_update(
+        &mut self,
+        spec: &RunSpec,
+        measured: Pose,
+        decision: &ControlDecision,
+        record: &UpdateRecord,
+    ) {
         let _ = (spec, measured, decision, record);
     }
 
@@ -132,7 +138,13 @@ pub struct RunTrace {
 }
 
 impl StepObserver for RunTrace {
-    fn on_update(&mut self, spec: &RunSpec, measured: Pose, decision: &ControlDecision, record: &UpdateRecord) {
+    fn on_update(
+        &mut self,
+        spec: &RunSpec,
+        measured: Pose,
+        decision: &ControlDecision,
+        record: &UpdateRecord,
+    ) {
         self.updates.push(TracedUpdate {
             record: *record,
             measured,
@@ -144,7 +156,8 @@ impl StepObserver for RunTrace {
         self.samples.reserve(samples.len());
         for s in samples {
             let reference = ctx.reference(&spec.plan, s.t);
-            let (lyapunov, lyapunov_rate) = lyapunov_and_rate(&spec.controller, &spec.plan, ctx, s.t, s.pose, u);
+            let (lyapunov, lyapunov_rate) =
+                lyapunov_and_rate(&spec.controller, &spec.plan, ctx, s.t, s.pose, u);
             self.samples.push(TracedSample {
                 t: s.t,
                 pose: s.pose,
@@ -177,7 +190,12 @@ mod tests {
     fn traced_report_equals_the_plain_report_and_the_trace_is_consistent() {
         for name in crate::PRESET_NAMES {
             for trigger in ["lyapunov", "periodic:1", "error:0.25"] {
-                let spec = preset(name).unwrap().with_trigger(trigger).unwrap().compile().unwrap();
+                let spec = preset(name)
+                    .unwrap()
+                    .with_trigger(trigger)
+                    .unwrap()
+                    .compile()
+                    .unwrap();
                 let plain = crate::simulate(&spec).unwrap();
                 let (traced, trace) = simulate_traced(&spec).unwrap();
                 assert_eq!(plain, traced, "{name} {trigger}");
@@ -188,7 +206,11 @@ mod tests {
                 let rms = (trace.samples.iter().map(|s| s.distance * s.distance).sum::<f64>()
                     / trace.samples.len() as f64)
                     .sqrt();
-                assert!((rms - plain.d_rms_m).abs() < 1e-9 * (1.0 + rms), "{rms} vs {}", plain.d_rms_m);
+                assert!(
+                    (rms - plain.d_rms_m).abs() < 1e-9 * (1.0 + rms),
+                    "{rms} vs {}",
+                    plain.d_rms_m
+                );
                 for (u, t) in trace.updates.iter().zip(&plain.update_times_ns) {
                     assert_eq!(u.record.t, *t);
                 }

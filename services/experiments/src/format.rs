@@ -317,7 +317,11 @@ pub fn to_csv(result: &TableResult) -> String {
 }
 
 fn sweep_rows(sw: &Sweep) -> Vec<(f64, [String; 6], bool, bool)> {
-    let best = sw.points.iter().map(|p| p.d_rms_m.mean).fold(f64::INFINITY, f64::min);
+    let best = sw
+        .points
+        .iter()
+        .map(|p| p.d_rms_m.mean)
+        .fold(f64::INFINITY, f64::min);
     sw.points
         .iter()
         .map(|p| {
@@ -362,8 +366,8 @@ pub fn sweep_to_text(sw: &Sweep) -> String {
     let _ = writeln!(s, "{}\n", sweep_header(sw));
     let _ = writeln!(
         s,
-        "{:>9} {:>10} {:>10} {:>10} {:>10} {:>12}  {:<10} {}",
-        "e_V0", "AVG Upd", "STD Upd", "AVG dRMS", "STD dRMS", "Upd x dRMS", "within 10%", "picked"
+        "{:>9} {:>10} {:>10} {:>10} {:>10} {:>12}  {:<10} picked",
+        "e_V0", "AVG Upd", "STD Upd", "AVG dRMS", "STD dRMS", "Upd x dRMS", "within 10%"
     );
     for (threshold, c, admissible, picked) in sweep_rows(sw) {
         let _ = writeln!(

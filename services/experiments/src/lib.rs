@@ -7,6 +7,7 @@
 //! Every table builder takes the runner of one scenario as a parameter
 //! ([`montecarlo::in_process`] by default), so another runner (e.g. over IPC) can be used.
 
+pub mod claims;
 pub mod format;
 pub mod montecarlo;
 pub mod paper;
@@ -16,8 +17,8 @@ pub mod sweep;
 pub mod tables;
 
 pub use montecarlo::{
-    build_table, in_process, total_runs, ExperimentError, ExperimentTable, MonteCarloConfig,
-    MonteCarloTable, TableResult,
+    build_table, in_process, total_runs, ExperimentError, ExperimentTable, MonteCarloConfig, MonteCarloTable,
+    TableResult,
 };
 pub use poses::{PoseDistribution, Radial};
 pub use tables::{Strategy, TableId};

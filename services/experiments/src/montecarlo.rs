@@ -42,7 +42,7 @@ pub enum ExperimentError {
 }
 
 /// How many runs, from which seed, on how many threads.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MonteCarloConfig {
     /// Runs per strategy (≥ 1).
     pub runs: u64,
@@ -50,6 +50,8 @@ pub struct MonteCarloConfig {
     pub seed: u64,
     /// Worker threads; `None` uses all cores (rayon's global pool).
     pub jobs: Option<usize>,
+    /// Overrides the outer radius of the table's initial-pose distribution (m).
+    pub start_radius: Option<f64>,
 }
 
 impl MonteCarloConfig {
@@ -61,7 +63,26 @@ impl MonteCarloConfig {
         if self.jobs == Some(0) {
             return Err(ExperimentError::Config("--jobs must be at least 1".into()));
         }
+        if let Some(r) = self.start_radius {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(ExperimentError::Config(format!(
+                    "--start-radius must be a positive number of metres (got {r})"
+                )));
+            }
+        }
         Ok(())
+    }
+
+    /// The initial poses of `table` under this configuration (`None` for Table 3): the
+    /// table's distribution, with the outer radius overridden by `start_radius`.
+    pub fn poses(&self, table: TableId) -> Option<PoseDistribution> {
+        table.poses().map(|mut p| {
+            if let Some(r) = self.start_radius {
+                p.r_max = r;
+                p.r_min = p.r_min.min(r);
+            }
+            p
+        })
     }
 }
 
@@ -88,7 +109,10 @@ impl Summary {
     pub fn of(values: &[f64]) -> Self {
         let n = values.len() as f64;
         if values.is_empty() {
-            return Self { mean: f64::NAN, std: f64::NAN };
+            return Self {
+                mean: f64::NAN,
+                std: f64::NAN,
+            };
         }
         let mean = values.iter().sum::<f64>() / n;
         let std = if values.len() > 1 {
@@ -187,7 +211,12 @@ fn parallel<T: Send>(
     count: usize,
     work: impl Fn(usize) -> Result<T, ExperimentError> + Sync + Send,
 ) -> Result<Vec<T>, ExperimentError> {
-    let run = || (0..count).into_par_iter().map(&work).collect::<Result<Vec<T>, _>>();
+    let run = || {
+        (0..count)
+            .into_par_iter()
+            .map(&work)
+            .collect::<Result<Vec<T>, _>>()
+    };
     match jobs {
         None => run(),
         Some(n) => rayon::ThreadPoolBuilder::new()
@@ -311,7 +340,7 @@ where
 {
     cfg.validate()?;
     let strategies = table.strategies();
-    match table.poses() {
+    match cfg.poses(table) {
         Some(poses) => Ok(TableResult::MonteCarlo(run_monte_carlo(
             table,
             poses,
@@ -345,8 +374,18 @@ mod tests {
     fn zero_runs_and_zero_jobs_are_refused_before_running() {
         let never = |_: &RunSpec| -> anyhow::Result<RunReport> { panic!("must not run") };
         for cfg in [
-            MonteCarloConfig { runs: 0, seed: 1, jobs: None },
-            MonteCarloConfig { runs: 3, seed: 1, jobs: Some(0) },
+            MonteCarloConfig {
+                runs: 0,
+                seed: 1,
+                jobs: None,
+                start_radius: None,
+            },
+            MonteCarloConfig {
+                runs: 3,
+                seed: 1,
+                jobs: Some(0),
+                start_radius: None,
+            },
         ] {
             assert!(matches!(
                 build_table(TableId::Reach, &cfg, &never, &|| {}),
@@ -358,7 +397,12 @@ mod tests {
     #[test]
     fn a_failing_runner_names_the_run() {
         let fail = |_: &RunSpec| -> anyhow::Result<RunReport> { anyhow::bail!("link down") };
-        let cfg = MonteCarloConfig { runs: 2, seed: 1, jobs: Some(1) };
+        let cfg = MonteCarloConfig {
+            runs: 2,
+            seed: 1,
+            jobs: Some(1),
+            start_radius: None,
+        };
         let e = build_table(TableId::Track, &cfg, &fail, &|| {}).unwrap_err();
         let msg = e.to_string();
         assert!(msg.contains("link down") && msg.contains("run "), "{msg}");

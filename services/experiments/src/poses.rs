@@ -126,7 +126,13 @@ mod tests {
     fn radial_laws_have_the_expected_means() {
         let n = 4000;
         let mean = |d: PoseDistribution| {
-            (0..n).map(|i| { let p = d.draw(3, i); (p.x - 1.0).hypot(p.y + 2.0) }).sum::<f64>() / n as f64
+            (0..n)
+                .map(|i| {
+                    let p = d.draw(3, i);
+                    (p.x - 1.0).hypot(p.y + 2.0)
+                })
+                .sum::<f64>()
+                / n as f64
         };
         // Uniform in distance: 7.5; uniform in area: (2/3)(b³−a³)/(b²−a²) = 7.777…
         assert!((mean(dist(Radial::Distance)) - 7.5).abs() < 0.1);

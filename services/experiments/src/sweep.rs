@@ -59,7 +59,10 @@ pub struct Sweep {
 /// The rule: the three lowest `AVG Upd × AVG d_RMS` among thresholds with AVG d_RMS at most
 /// `(1 + RMS_TOLERANCE)` × the best; returned in ascending order (fewer if fewer qualify).
 pub fn pick_best_three(points: &[SweepPoint]) -> Vec<f64> {
-    let best = points.iter().map(|p| p.d_rms_m.mean).fold(f64::INFINITY, f64::min);
+    let best = points
+        .iter()
+        .map(|p| p.d_rms_m.mean)
+        .fold(f64::INFINITY, f64::min);
     let mut admissible: Vec<&SweepPoint> = points
         .iter()
         .filter(|p| p.d_rms_m.mean <= best * (1.0 + RMS_TOLERANCE))
@@ -88,7 +91,7 @@ where
 {
     cfg.validate()?;
     let strategies: Vec<Strategy> = grid.iter().map(|&t| Strategy::error(t)).collect();
-    let points: Vec<SweepPoint> = match table.poses() {
+    let points: Vec<SweepPoint> = match cfg.poses(table) {
         Some(poses) => {
             let t: MonteCarloTable = run_monte_carlo(table, poses, &strategies, cfg, runner, progress)?;
             t.rows
@@ -134,7 +137,10 @@ mod tests {
     fn point(threshold: f64, updates: f64, rms: f64) -> SweepPoint {
         SweepPoint {
             threshold,
-            updates: Summary { mean: updates, std: 0.0 },
+            updates: Summary {
+                mean: updates,
+                std: 0.0,
+            },
             d_rms_m: Summary { mean: rms, std: 0.0 },
         }
     }

@@ -18,11 +18,13 @@ pub enum TableId {
 /// Error-rule thresholds of Table 1, the three picked by `stc montecarlo --table 1
 /// --sweep-error` with [`crate::sweep::pick_best_three`] (100 runs, seed 1; see
 /// `EXPERIMENTS.md` for the sweep's numbers).
-pub const TABLE_1_ERROR_THRESHOLDS: [f64; 3] = [0.005, 0.25, 1.0];
-/// Error-rule thresholds of Table 2, picked by the same sweep and rule on Table 2's runs.
-pub const TABLE_2_ERROR_THRESHOLDS: [f64; 3] = [0.005, 0.05, 0.25];
-/// Error-rule thresholds of Table 3, picked by the same sweep and rule on the experiment.
-pub const TABLE_3_ERROR_THRESHOLDS: [f64; 3] = [0.005, 0.25, 1.0];
+pub const TABLE_1_ERROR_THRESHOLDS: [f64; 3] = [1.0, 2.0, 5.0];
+/// Error-rule thresholds of Table 2, picked by the same sweep and rule on Table 2's runs
+/// (100 runs, seed 1).
+pub const TABLE_2_ERROR_THRESHOLDS: [f64; 3] = [0.05, 0.1, 0.25];
+/// Error-rule thresholds of Table 3, picked by the same sweep and rule on the experiment's
+/// single run.
+pub const TABLE_3_ERROR_THRESHOLDS: [f64; 3] = [0.25, 0.5, 1.0];
 
 /// Initial poses of Table 1 (reaching the origin): distance uniform in `[0, 425]` m, bearing
 /// and heading uniform.

@@ -88,6 +88,38 @@ pub struct ChannelAccounting {
     pub downlink_published_by_scheduler: Option<u64>,
 }
 
+/// How late measurements were taken against the instants their commands scheduled
+/// (wall-clock runs).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LatenessStats {
+    /// Updates measured.
+    pub updates: u64,
+    /// Median lateness (s).
+    pub p50_s: f64,
+    /// 99th percentile (s).
+    pub p99_s: f64,
+    /// Maximum (s).
+    pub max_s: f64,
+}
+
+impl LatenessStats {
+    /// The statistics of lateness values in nanoseconds (nearest-rank percentiles).
+    pub fn of(mut values: Vec<Nanos>) -> Option<Self> {
+        if values.is_empty() {
+            return None;
+        }
+        values.sort_unstable();
+        let rank = |q: f64| values[((q * values.len() as f64).ceil() as usize).clamp(1, values.len()) - 1];
+        let s = stc_core::time::to_seconds;
+        Some(Self {
+            updates: values.len() as u64,
+            p50_s: s(rank(0.50)),
+            p99_s: s(rank(0.99)),
+            max_s: s(*values.last().expect("non-empty")),
+        })
+    }
+}
+
 /// The summary of a system run: the report of `stc simulate` plus the channel accounting.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SystemSummary {
@@ -99,6 +131,8 @@ pub struct SystemSummary {
     /// The channel accounting.
     #[serde(flatten)]
     pub channel: ChannelAccounting,
+    /// Lateness of each update against its scheduled instant (wall clock only).
+    pub lateness: Option<LatenessStats>,
 }
 
 /// The monitor's state during a run.
@@ -118,6 +152,8 @@ pub struct MonitorLogic {
     final_interval_seen: bool,
     rejected: u64,
     poses: Vec<(Nanos, Pose, Pose)>,
+    sample_times: BTreeMap<u64, Nanos>,
+    scheduled: BTreeMap<u64, Nanos>,
 }
 
 impl MonitorLogic {
@@ -138,6 +174,8 @@ impl MonitorLogic {
             final_interval_seen: false,
             rejected: 0,
             poses: Vec::new(),
+            sample_times: BTreeMap::new(),
+            scheduled: BTreeMap::new(),
         }
     }
 
@@ -151,12 +189,14 @@ impl MonitorLogic {
     pub fn on_measurement(&mut self, m: &Measurement) {
         self.uplink
             .observe(m.header.seq, std::mem::size_of::<Measurement>(), &self.airtime);
+        self.sample_times.insert(m.update_index, m.sample_time_ns);
     }
 
     /// A downlink publish.
     pub fn on_command(&mut self, c: &Command) {
         self.downlink
             .observe(c.header.seq, std::mem::size_of::<Command>(), &self.airtime);
+        self.scheduled.insert(c.update_index + 1, c.t_next_ns);
     }
 
     /// A controller output.
@@ -235,7 +275,12 @@ impl MonitorLogic {
             self.next_update += 1;
         }
         let Some(plan) = &self.plan else { return };
-        while let Some(samples) = self.ground_truth.get(&self.next_interval) {
+        // An interval's ground truth is recorded after its update, whose control it keeps
+        // until then (messages of different topics may arrive in any order).
+        while self.next_interval < self.next_update {
+            let Some(samples) = self.ground_truth.get(&self.next_interval) else {
+                break;
+            };
             let Some(ctx) = self.controls.get(&self.next_interval).and_then(|o| o.context()) else {
                 break;
             };
@@ -249,6 +294,16 @@ impl MonitorLogic {
             self.controls.remove(&self.next_interval);
             self.next_interval += 1;
         }
+    }
+
+    /// Lateness of every measurement against the instant its command scheduled.
+    pub fn lateness(&self) -> Option<LatenessStats> {
+        let late = self
+            .sample_times
+            .iter()
+            .filter_map(|(k, t)| self.scheduled.get(k).map(|s| t - s))
+            .collect::<Vec<_>>();
+        LatenessStats::of(late)
     }
 
     /// The summary, given what the publishers say they published.
@@ -280,6 +335,7 @@ impl MonitorLogic {
                 uplink_published_by_plant: publishers.uplink,
                 downlink_published_by_scheduler: publishers.downlink,
             },
+            lateness: (clock == "wall").then(|| self.lateness()).flatten(),
         }
     }
 }
@@ -287,6 +343,16 @@ impl MonitorLogic {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lateness_percentiles() {
+        let l = LatenessStats::of((1..=100).map(|v| v * 1_000).collect()).unwrap();
+        assert_eq!(
+            (l.updates, l.p50_s, l.p99_s, l.max_s),
+            (100, 50e-6, 99e-6, 100e-6)
+        );
+        assert_eq!(LatenessStats::of(vec![]), None);
+    }
 
     #[test]
     fn sequence_gaps_are_unaccounted_publishes() {

@@ -43,15 +43,21 @@ pub fn summary_of(trace: &Trace) -> Result<SystemSummary> {
             ),
         }
     }
-    // Ground truth is grouped into the intervals the predictions define.
+    // Ground truth is grouped into the intervals between consecutive update instants (the
+    // actual sample instants, which on the wall clock may be later than scheduled).
     let mut samples = trace.ground_truth.iter().peekable();
-    for p in &trace.predictions {
+    for (i, p) in trace.predictions.iter().enumerate() {
         let Some(msg) = prediction_message(p) else {
             bail!("prediction record with unknown reason {:?}", p.reason)
         };
         logic.on_prediction(&msg);
+        let end = trace
+            .predictions
+            .get(i + 1)
+            .map(|n| n.t_k_ns)
+            .unwrap_or(run.horizon_ns);
         let mut interval = Vec::new();
-        while let Some(s) = samples.next_if(|s| s.t_ns < p.t_next_ns) {
+        while let Some(s) = samples.next_if(|s| s.t_ns < end) {
             if s.t_ns >= p.t_k_ns {
                 interval.push(PoseSampleWire {
                     t_ns: s.t_ns,
@@ -65,8 +71,8 @@ pub fn summary_of(trace: &Trace) -> Result<SystemSummary> {
             header: Header::at(p.t_k_ns),
             update_index: p.update_index,
             interval_start_ns: p.t_k_ns,
-            interval_end_ns: p.t_next_ns,
-            is_final: (p.t_next_ns >= run.horizon_ns) as u8,
+            interval_end_ns: end,
+            is_final: (i + 1 == trace.predictions.len()) as u8,
         };
         logic.on_ground_truth(&header, &interval);
     }

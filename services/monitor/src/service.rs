@@ -9,7 +9,7 @@ use ipc_types::messages::{
     PredictionMsg, RunCommand, ServiceId, ServiceState, Status,
 };
 use ipc_types::topic::TopicId;
-use stc_harness::stc_runtime::{Reactor, SliceSubscriber, TopicSubscriber};
+use stc_harness::stc_runtime::{Reactor, SliceSubscriber, TopicSubscriber, Wake};
 use stc_harness::{ServiceArgs, ServiceContext};
 use stc_trace::{ChannelLoadRecord, GroundTruthRecord, PoseInFrame, RunInfo};
 use stc_trace::{Record, TraceWriter};
@@ -18,6 +18,8 @@ use std::time::{Duration, Instant};
 
 /// Robot and reference poses go to the trace every this many metric samples (10 ms at 1 ms).
 const POSE_DECIMATION: i64 = 10;
+/// Longest time the open trace chunk stays in memory only.
+const FLUSH_PERIOD: Duration = Duration::from_secs(1);
 /// How long to wait for messages the publishers say they sent before declaring them lost.
 const ACCOUNTING_GRACE: Duration = Duration::from_millis(500);
 
@@ -74,10 +76,17 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     let mut finished = false;
     let mut grace_deadline: Option<Instant> = None;
     loop {
-        let timeout = grace_deadline.map(|d| d.saturating_duration_since(Instant::now()));
-        let wake = reactor.wait(timeout)?;
+        // Wake at least every FLUSH_PERIOD so that a quiet run still gets its trace onto disk
+        // chunk by chunk (what was written survives a kill of the monitor).
+        let timeout = grace_deadline
+            .map(|d| d.saturating_duration_since(Instant::now()).min(FLUSH_PERIOD))
+            .unwrap_or(FLUSH_PERIOD);
+        let wake = reactor.wait(Some(timeout))?;
         if wake.is_terminate() {
             break;
+        }
+        if wake == Wake::Timeout {
+            trace.flush()?;
         }
         if ctx.run_commands()?.contains(&RunCommand::Stop) {
             break;

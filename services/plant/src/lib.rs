@@ -10,6 +10,7 @@ use stc_core::plant::{IdealPlant, PoseSample};
 use stc_core::{Nanos, RunSpec, Velocity};
 
 pub mod service;
+pub mod wall;
 
 /// Why a command was refused (and not acted on).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

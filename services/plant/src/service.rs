@@ -1,12 +1,14 @@
 //! The plant as an iceoryx2 process.
 
-use crate::PlantLogic;
+use crate::wall::WallPlantLogic;
+use crate::{PlantLogic, PlantStep};
 use anyhow::Result;
 use ipc_types::messages::{
     Command, GroundTruthHeader, Measurement, PoseSampleWire, RunCommand, ServiceId, ServiceState,
 };
 use stc_harness::stc_runtime::{Reactor, SlicePublisher, TopicPublisher, TopicSubscriber};
-use stc_harness::{ServiceArgs, ServiceContext};
+use stc_harness::{ClockMode, ServiceArgs, ServiceContext};
+use std::time::{Duration, Instant};
 
 /// Runs the plant until the launcher stops it.
 pub fn run(args: ServiceArgs) -> Result<()> {
@@ -19,6 +21,9 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     reactor.attach(&commands)?;
     reactor.attach(&ctx.control)?;
     ctx.announce(ServiceState::Ready)?;
+    if ctx.args.clock == ClockMode::Wall {
+        return run_wall(ctx, reactor, commands, uplink, ground_truth);
+    }
 
     let mut logic = PlantLogic::new(&ctx.spec);
     let mut started = false;
@@ -41,13 +46,7 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         for cmd in &inbox {
             match logic.on_command(cmd) {
                 Ok(step) => {
-                    ground_truth.publish(step.ground_truth, &step.samples)?;
-                    match step.measurement {
-                        Some(m) => {
-                            uplink.publish(m)?;
-                        }
-                        None => ctx.announce(ServiceState::Done)?,
-                    }
+                    publish_step(&mut ctx, step, &mut uplink, &mut ground_truth)?;
                 }
                 Err(e) => {
                     rejected += 1;
@@ -58,6 +57,72 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     }
     if rejected > 0 {
         tracing::warn!("plant: {rejected} commands rejected");
+    }
+    Ok(())
+}
+
+/// Publishes what the plant produced at the end of an interval; true when the run is over.
+fn publish_step(
+    ctx: &mut ServiceContext,
+    step: PlantStep,
+    uplink: &mut TopicPublisher<Measurement>,
+    ground_truth: &mut SlicePublisher<GroundTruthHeader, PoseSampleWire>,
+) -> Result<bool> {
+    ground_truth.publish(step.ground_truth, &step.samples)?;
+    match step.measurement {
+        Some(m) => {
+            uplink.publish(m)?;
+            Ok(false)
+        }
+        None => {
+            ctx.announce(ServiceState::Done)?;
+            Ok(true)
+        }
+    }
+}
+
+/// The wall-clock loop: wait for commands and for the next sample deadline.
+fn run_wall(
+    mut ctx: ServiceContext,
+    mut reactor: Reactor,
+    mut commands: TopicSubscriber<Command>,
+    mut uplink: TopicPublisher<Measurement>,
+    mut ground_truth: SlicePublisher<GroundTruthHeader, PoseSampleWire>,
+) -> Result<()> {
+    let speed = ctx.args.speed;
+    let mut logic = WallPlantLogic::new(&ctx.spec);
+    let mut epoch: Option<Instant> = None;
+    // Run time (ns) of a wall instant, and the wall instant of a run time.
+    let run_time = |epoch: Instant| (epoch.elapsed().as_secs_f64() * speed * 1e9) as i64;
+    let wall_of = |epoch: Instant, t: i64| epoch + Duration::from_secs_f64(t as f64 * 1e-9 / speed);
+    let mut inbox = Vec::new();
+    loop {
+        let wake = match (epoch, logic.deadline()) {
+            (Some(e), Some(d)) => reactor.wait_until(wall_of(e, d))?,
+            _ => reactor.wait(None)?,
+        };
+        if wake.is_terminate() {
+            break;
+        }
+        let control = ctx.run_commands()?;
+        if control.contains(&RunCommand::Stop) {
+            break;
+        }
+        if epoch.is_none() && control.contains(&RunCommand::Start) {
+            epoch = Some(Instant::now());
+            uplink.publish(logic.first_measurement())?;
+        }
+        let Some(e) = epoch else { continue };
+        inbox.clear();
+        commands.drain(|c| inbox.push(*c))?;
+        for cmd in &inbox {
+            if let Err(err) = logic.on_command(cmd, run_time(e)) {
+                tracing::warn!("plant: rejected command: {err}");
+            }
+        }
+        if let Some(step) = logic.on_deadline(run_time(e)) {
+            publish_step(&mut ctx, step, &mut uplink, &mut ground_truth)?;
+        }
     }
     Ok(())
 }

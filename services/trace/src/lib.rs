@@ -33,6 +33,8 @@
 //! # Ok::<(), stc_trace::TraceError>(())
 //! ```
 
+#![warn(missing_docs)]
+
 mod error;
 mod reader;
 mod records;

@@ -8,8 +8,8 @@ use serde::de::DeserializeOwned;
 
 use crate::error::{Result, TraceError};
 use crate::records::{
-    ChannelLoadRecord, CommandRecord, ControllerRecord, GroundTruthRecord, Log, MeasurementRecord, PlanRecord,
-    PoseInFrame, PredictionRecord, RunInfo,
+    ChannelLoadRecord, CommandRecord, ControllerRecord, GroundTruthRecord, Log, MeasurementRecord,
+    PlanRecord, PoseInFrame, PredictionRecord, RunInfo,
 };
 use crate::topic::{Topic, MESSAGE_ENCODING, SCHEMA_ENCODING};
 
@@ -162,7 +162,10 @@ pub fn read_trace(path: impl AsRef<Path>) -> Result<Trace> {
         source,
     })?;
     if bytes.is_empty() {
-        return Err(TraceError::NotMcap { path: path.to_path_buf(), reason: "the file is empty".into() });
+        return Err(TraceError::NotMcap {
+            path: path.to_path_buf(),
+            reason: "the file is empty".into(),
+        });
     }
     if !bytes.starts_with(mcap::MAGIC) {
         return Err(TraceError::NotMcap {
@@ -170,7 +173,11 @@ pub fn read_trace(path: impl AsRef<Path>) -> Result<Trace> {
             reason: "it does not start with the MCAP magic bytes".into(),
         });
     }
-    let mcap_error = |what: &str, source| TraceError::Mcap { path: path.to_path_buf(), what: what.into(), source };
+    let mcap_error = |what: &str, source| TraceError::Mcap {
+        path: path.to_path_buf(),
+        what: what.into(),
+        source,
+    };
 
     // Complete: the file ends with the magic bytes; its summary section must then be readable.
     let complete = bytes.len() >= 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC);
@@ -180,8 +187,8 @@ pub fn read_trace(path: impl AsRef<Path>) -> Result<Trace> {
         None
     };
 
-    let mut messages =
-        MessageStream::new_with_options(&bytes, Options::ValidateChunkCrcs.into()).map_err(|e| mcap_error("opening", e))?;
+    let mut messages = MessageStream::new_with_options(&bytes, Options::ValidateChunkCrcs.into())
+        .map_err(|e| mcap_error("opening", e))?;
     let mut collector = Collector::default();
     let mut counts: BTreeMap<String, u64> = BTreeMap::new();
     let mut total: u64 = 0;
@@ -199,7 +206,9 @@ pub fn read_trace(path: impl AsRef<Path>) -> Result<Trace> {
         total += 1;
         let topic_name = message.channel.topic.as_str();
         *counts.entry(topic_name.to_string()).or_insert(0) += 1;
-        let Some(topic) = Topic::from_name(topic_name) else { continue };
+        let Some(topic) = Topic::from_name(topic_name) else {
+            continue;
+        };
         let bad = |reason: String| TraceError::BadMessage {
             path: path.to_path_buf(),
             topic: topic_name.to_string(),
@@ -208,23 +217,34 @@ pub fn read_trace(path: impl AsRef<Path>) -> Result<Trace> {
             reason,
         };
         if message.channel.message_encoding != MESSAGE_ENCODING {
-            return Err(bad(format!("message encoding {:?}, not {MESSAGE_ENCODING:?}", message.channel.message_encoding)));
+            return Err(bad(format!(
+                "message encoding {:?}, not {MESSAGE_ENCODING:?}",
+                message.channel.message_encoding
+            )));
         }
         match &message.channel.schema {
             Some(schema) if schema.encoding == SCHEMA_ENCODING => {}
             Some(schema) => {
-                return Err(bad(format!("schema encoding {:?}, not {SCHEMA_ENCODING:?}", schema.encoding)))
+                return Err(bad(format!(
+                    "schema encoding {:?}, not {SCHEMA_ENCODING:?}",
+                    schema.encoding
+                )))
             }
             None => return Err(bad("the channel has no schema".into())),
         }
-        collector.add(topic, message.log_time, &message.data).map_err(bad)?;
+        collector
+            .add(topic, message.log_time, &message.data)
+            .map_err(bad)?;
     }
 
     if let Some(stats) = summary.as_ref().and_then(|s| s.stats.as_ref()) {
         if stats.message_count != total {
             return Err(TraceError::Inconsistent {
                 path: path.to_path_buf(),
-                reason: format!("{total} messages read, but the statistics count {}", stats.message_count),
+                reason: format!(
+                    "{total} messages read, but the statistics count {}",
+                    stats.message_count
+                ),
             });
         }
     }

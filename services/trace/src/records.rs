@@ -22,7 +22,9 @@ pub fn finite<S: Serializer>(value: &f64, serializer: S) -> Result<S::Ok, S::Err
     if value.is_finite() {
         serializer.serialize_f64(*value)
     } else {
-        Err(serde::ser::Error::custom(format_args!("non-finite float {value} cannot be written")))
+        Err(serde::ser::Error::custom(format_args!(
+            "non-finite float {value} cannot be written"
+        )))
     }
 }
 
@@ -235,7 +237,10 @@ impl Timestamp {
     /// The timestamp of `t_ns` nanoseconds: floor division, exact for every `i64`
     /// (−1 ns is `{sec: -1, nsec: 999_999_999}`).
     pub fn from_ns(t_ns: i64) -> Self {
-        Self { sec: t_ns.div_euclid(1_000_000_000), nsec: t_ns.rem_euclid(1_000_000_000) as u32 }
+        Self {
+            sec: t_ns.div_euclid(1_000_000_000),
+            nsec: t_ns.rem_euclid(1_000_000_000) as u32,
+        }
     }
 
     /// Nanoseconds since 0; the inverse of [`Timestamp::from_ns`] (saturating outside `i64`).
@@ -307,7 +312,12 @@ impl PoseInFrame {
             frame_id: WORLD_FRAME.to_string(),
             pose: Pose3 {
                 position: Vector3 { x, y, z: 0.0 },
-                orientation: Quaternion { x: 0.0, y: 0.0, z: s, w: c },
+                orientation: Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: s,
+                    w: c,
+                },
             },
         }
     }
@@ -479,7 +489,9 @@ impl Record {
             if (0..=i64::from(u32::MAX)).contains(&t.sec) && t.nsec <= 999_999_999 {
                 Ok(())
             } else {
-                Err(format!("timestamp {t:?} is outside Foxglove's range (0 ≤ sec < 2^32, nsec < 1e9)"))
+                Err(format!(
+                    "timestamp {t:?} is outside Foxglove's range (0 ≤ sec < 2^32, nsec < 1e9)"
+                ))
             }
         }
         match self {

@@ -234,7 +234,12 @@ impl Topic {
             Topic::GroundTruth => record(
                 title,
                 "The robot's true pose at a sample of the metric grid",
-                [("t_ns", int()), ("x", number()), ("y", number()), ("theta", number())],
+                [
+                    ("t_ns", int()),
+                    ("x", number()),
+                    ("y", number()),
+                    ("theta", number()),
+                ],
             ),
             Topic::ChannelLoad => record(
                 title,
@@ -334,18 +339,33 @@ fn one_of_strings(values: &[&str]) -> Value {
 }
 
 fn time() -> Value {
-    foxglove("time", "Timestamp", [("sec", uint(u32::MAX.into())), ("nsec", uint(999_999_999))])
+    foxglove(
+        "time",
+        "Timestamp",
+        [("sec", uint(u32::MAX.into())), ("nsec", uint(999_999_999))],
+    )
 }
 
-fn object<const N: usize>(title: &str, description: &str, properties: [(&str, Value); N]) -> Map<String, Value> {
+fn object<const N: usize>(
+    title: &str,
+    description: &str,
+    properties: [(&str, Value); N],
+) -> Map<String, Value> {
     let mut schema = Map::new();
     schema.insert("title".into(), title.into());
     schema.insert("description".into(), description.into());
     schema.insert("type".into(), "object".into());
-    schema.insert("required".into(), properties.iter().map(|(k, _)| Value::from(*k)).collect());
+    schema.insert(
+        "required".into(),
+        properties.iter().map(|(k, _)| Value::from(*k)).collect(),
+    );
     schema.insert(
         "properties".into(),
-        properties.into_iter().map(|(k, v)| (k.to_string(), v)).collect::<Map<_, _>>().into(),
+        properties
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect::<Map<_, _>>()
+            .into(),
     );
     schema
 }

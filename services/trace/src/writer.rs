@@ -119,7 +119,11 @@ impl TraceWriter {
             TraceCompression::None => None,
         };
         let writer = WriteOptions::new()
-            .library(format!("stc-trace/{} ({})", env!("CARGO_PKG_VERSION"), mcap::LIBRARY_IDENTIFIER))
+            .library(format!(
+                "stc-trace/{} ({})",
+                env!("CARGO_PKG_VERSION"),
+                mcap::LIBRARY_IDENTIFIER
+            ))
             .compression(compression)
             // Chunks are closed by this writer (see `write`), not by the library.
             .chunk_size(None)
@@ -129,6 +133,12 @@ impl TraceWriter {
             // The monitor shares the machine with the control loop: compress on this thread.
             .compression_threads(0)
             .create(BufWriter::new(file))
+            .and_then(|mut writer| {
+                // Put the magic and header on disk now: a writer killed before its first chunk
+                // leaves a valid, empty, truncated trace rather than an empty file.
+                writer.flush()?;
+                Ok(writer)
+            })
             .map_err(|source| TraceError::Mcap {
                 path: path.clone(),
                 what: "writing the header".into(),
@@ -213,7 +223,10 @@ impl TraceWriter {
         let opened = *self.chunk_opened.get_or_insert_with(Instant::now);
 
         let full = self.chunk_bytes >= self.options.chunk_size;
-        let old = self.options.max_chunk_age.is_some_and(|age| opened.elapsed() >= age);
+        let old = self
+            .options
+            .max_chunk_age
+            .is_some_and(|age| opened.elapsed() >= age);
         if full || old || matches!(topic, Topic::Run | Topic::Plan) {
             self.flush()?;
         }
@@ -250,7 +263,9 @@ impl TraceWriter {
             what: what.into(),
             source,
         };
-        writer.finish().map_err(|e| mcap_error("writing the summary section", e))?;
+        writer
+            .finish()
+            .map_err(|e| mcap_error("writing the summary section", e))?;
         let file = writer.into_inner().into_inner().map_err(|e| TraceError::Io {
             path: self.path.clone(),
             what: "flushing the file",
@@ -265,7 +280,11 @@ impl TraceWriter {
             .iter()
             .filter_map(|&t| self.channels[t as usize].map(|c| (t.name(), c.count)))
             .collect();
-        Ok(TraceStats { messages, chunks: self.chunks, clamped_log_times: self.clamped_log_times })
+        Ok(TraceStats {
+            messages,
+            chunks: self.chunks,
+            clamped_log_times: self.clamped_log_times,
+        })
     }
 
     /// The topic's channel, registering its schema and channel on first use.
@@ -289,7 +308,12 @@ impl TraceWriter {
         // The schema and channel records go into the open chunk.
         self.chunk_bytes += (schema.len() + topic.schema_name().len() + topic.name().len()) as u64 + 64;
         self.chunk_opened.get_or_insert_with(Instant::now);
-        let channel = ChannelState { id, next_sequence: 0, last_log_time: 0, count: 0 };
+        let channel = ChannelState {
+            id,
+            next_sequence: 0,
+            last_log_time: 0,
+            count: 0,
+        };
         self.channels[topic as usize] = Some(channel);
         Ok(channel)
     }

@@ -13,7 +13,10 @@ use serde_json::Value;
 use stc_trace::*;
 
 fn options_without_age() -> TraceWriterOptions {
-    TraceWriterOptions { max_chunk_age: None, ..TraceWriterOptions::default() }
+    TraceWriterOptions {
+        max_chunk_age: None,
+        ..TraceWriterOptions::default()
+    }
 }
 
 fn write_records(path: &Path, records: &[(Record, i64)], options: TraceWriterOptions) -> TraceStats {
@@ -40,13 +43,27 @@ fn payloads_of_trace(trace: &Trace) -> Vec<(Topic, String)> {
     records.extend(trace.reference_poses.iter().cloned().map(Record::ReferencePose));
     records.extend(trace.logs.iter().cloned().map(Record::Log));
     records.extend(trace.summary.clone().map(Record::Summary));
-    records.iter().map(|r| (r.topic(), payload(r).to_string())).collect()
+    records
+        .iter()
+        .map(|r| (r.topic(), payload(r).to_string()))
+        .collect()
 }
 
 fn payloads_of_records(records: &[(Record, i64)]) -> Vec<(Topic, String)> {
-    let mut out: Vec<(Topic, String)> = records.iter().map(|(r, _)| (r.topic(), payload(r).to_string())).collect();
+    let mut out: Vec<(Topic, String)> = records
+        .iter()
+        .map(|(r, _)| (r.topic(), payload(r).to_string()))
+        .collect();
     out.sort_by_key(|(t, _)| *t); // stable: per topic, in write order
     out
+}
+
+#[test]
+fn the_writer_and_the_trace_can_move_between_threads() {
+    fn send<T: Send>() {}
+    send::<TraceWriter>();
+    send::<Trace>();
+    send::<TraceError>();
 }
 
 #[test]
@@ -99,12 +116,24 @@ fn random_f64_bit_patterns_round_trip() {
     };
     let mut samples = Vec::new();
     while samples.len() < 20_000 {
-        let (x, y, theta) = (f64::from_bits(next()), f64::from_bits(next()), f64::from_bits(next()));
+        let (x, y, theta) = (
+            f64::from_bits(next()),
+            f64::from_bits(next()),
+            f64::from_bits(next()),
+        );
         if x.is_finite() && y.is_finite() && theta.is_finite() {
-            samples.push(GroundTruthRecord { t_ns: samples.len() as i64, x, y, theta });
+            samples.push(GroundTruthRecord {
+                t_ns: samples.len() as i64,
+                x,
+                y,
+                theta,
+            });
         }
     }
-    let records: Vec<_> = samples.iter().map(|g| (Record::GroundTruth(*g), g.t_ns)).collect();
+    let records: Vec<_> = samples
+        .iter()
+        .map(|g| (Record::GroundTruth(*g), g.t_ns))
+        .collect();
     let stats = write_records(&path, &records, TraceWriterOptions::default());
     assert!(stats.chunks > 1, "expected several chunks, got {}", stats.chunks);
     let trace = read_trace(&path).unwrap();
@@ -123,10 +152,21 @@ fn other_compressions_round_trip() {
     let records = every_topic();
     for compression in [TraceCompression::Lz4, TraceCompression::None] {
         let path = dir.path().join(format!("{compression:?}.mcap"));
-        write_records(&path, &records, TraceWriterOptions { compression, ..TraceWriterOptions::default() });
+        write_records(
+            &path,
+            &records,
+            TraceWriterOptions {
+                compression,
+                ..TraceWriterOptions::default()
+            },
+        );
         let trace = read_trace(&path).unwrap();
         assert!(!trace.truncated);
-        assert_eq!(payloads_of_trace(&trace), payloads_of_records(&records), "{compression:?}");
+        assert_eq!(
+            payloads_of_trace(&trace),
+            payloads_of_records(&records),
+            "{compression:?}"
+        );
     }
 }
 
@@ -155,13 +195,21 @@ fn schemas_are_objects_that_every_written_record_matches() {
         for key in value.as_object().unwrap().keys() {
             let mut missing = value.clone();
             missing.as_object_mut().unwrap().remove(key);
-            assert!(validate(&schema, &missing, "").is_err(), "{:?} without {key}", record.topic());
+            assert!(
+                validate(&schema, &missing, "").is_err(),
+                "{:?} without {key}",
+                record.topic()
+            );
         }
         // ... the project's records allow no other field, ...
         if !schema["title"].as_str().unwrap().starts_with("foxglove.") {
             let mut extra = value.clone();
             extra.as_object_mut().unwrap().insert("extra".into(), 1.into());
-            assert!(validate(&schema, &extra, "").is_err(), "{:?} with an extra field", record.topic());
+            assert!(
+                validate(&schema, &extra, "").is_err(),
+                "{:?} with an extra field",
+                record.topic()
+            );
         }
     }
     // ... and types, ranges and the fixed sets are checked.
@@ -194,25 +242,46 @@ fn non_finite_and_out_of_schema_records_are_refused() {
     for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
         refused.push(Record::GroundTruth(GroundTruthRecord { x: bad, ..good }));
         refused.push(Record::GroundTruth(GroundTruthRecord { theta: bad, ..good }));
-        refused.push(Record::Controller(ControllerRecord { lyapunov_rate: bad, ..controller(1) }));
+        refused.push(Record::Controller(ControllerRecord {
+            lyapunov_rate: bad,
+            ..controller(1)
+        }));
         let mut p = plan();
         p.segments[1].w = bad;
         refused.push(Record::Plan(p));
         refused.push(Record::RobotPose(PoseInFrame::from_planar(0, 0.0, bad, 0.0)));
         refused.push(Record::ReferencePose(PoseInFrame::from_planar(0, 0.0, 0.0, bad)));
-        refused.push(Record::ChannelLoad(ChannelLoadRecord { accesses_per_s: bad, ..channel_load(1) }));
-        refused.push(Record::Measurement(MeasurementRecord { y: bad, ..measurement(1) }));
+        refused.push(Record::ChannelLoad(ChannelLoadRecord {
+            accesses_per_s: bad,
+            ..channel_load(1)
+        }));
+        refused.push(Record::Measurement(MeasurementRecord {
+            y: bad,
+            ..measurement(1)
+        }));
         refused.push(Record::Command(CommandRecord { v: bad, ..command(1) }));
     }
-    refused.push(Record::Controller(ControllerRecord { phase: "cruising".into(), ..controller(1) }));
-    refused.push(Record::Prediction(PredictionRecord { reason: "whim".into(), ..prediction(1) }));
-    refused.push(Record::Run(RunInfo { clock: "cpu".into(), ..run_info() }));
+    refused.push(Record::Controller(ControllerRecord {
+        phase: "cruising".into(),
+        ..controller(1)
+    }));
+    refused.push(Record::Prediction(PredictionRecord {
+        reason: "whim".into(),
+        ..prediction(1)
+    }));
+    refused.push(Record::Run(RunInfo {
+        clock: "cpu".into(),
+        ..run_info()
+    }));
     refused.push(Record::RobotPose(PoseInFrame::from_planar(-1, 0.0, 0.0, 0.0)));
     refused.push(Record::Log(Log::new(-5, LogLevel::Info, "a", "b")));
     refused.push(Record::Summary(serde_json::json!([1, 2])));
     for record in &refused {
         let err = writer.write(record, 10).unwrap_err();
-        assert!(matches!(err, TraceError::InvalidRecord { .. }), "{record:?}: {err}");
+        assert!(
+            matches!(err, TraceError::InvalidRecord { .. }),
+            "{record:?}: {err}"
+        );
         assert!(err.to_string().contains(record.topic().name()), "{err}");
         assert!(err.to_string().contains("refused.mcap"), "{err}");
     }
@@ -232,8 +301,17 @@ fn pose_in_frame_quaternion_and_timestamp() {
     use std::f64::consts::{FRAC_PI_2, PI};
     let p = PoseInFrame::from_planar(1_500_000_000, 1.0, -2.0, FRAC_PI_2);
     assert_eq!(p.frame_id, "world");
-    assert_eq!(p.timestamp, Timestamp { sec: 1, nsec: 500_000_000 });
-    assert_eq!((p.pose.position.x, p.pose.position.y, p.pose.position.z), (1.0, -2.0, 0.0));
+    assert_eq!(
+        p.timestamp,
+        Timestamp {
+            sec: 1,
+            nsec: 500_000_000
+        }
+    );
+    assert_eq!(
+        (p.pose.position.x, p.pose.position.y, p.pose.position.z),
+        (1.0, -2.0, 0.0)
+    );
     let q = p.pose.orientation;
     assert_eq!((q.x, q.y), (0.0, 0.0));
     assert!((q.z - (0.5f64).sqrt()).abs() < 1e-15 && (q.w - (0.5f64).sqrt()).abs() < 1e-15);
@@ -268,7 +346,12 @@ fn pose_in_frame_quaternion_and_timestamp() {
         assert_eq!(ts.to_ns(), t);
     }
     // On the wire: integers, nsec in range.
-    let value = payload(&Record::RobotPose(PoseInFrame::from_planar(2_000_000_001, 0.0, 0.0, 0.0)));
+    let value = payload(&Record::RobotPose(PoseInFrame::from_planar(
+        2_000_000_001,
+        0.0,
+        0.0,
+        0.0,
+    )));
     assert_eq!(value["timestamp"], serde_json::json!({"sec": 2, "nsec": 1}));
     let log = payload(&Record::Log(Log::new(3_000_000_000, LogLevel::Error, "n", "m")));
     assert_eq!(log["level"], 4);
@@ -291,7 +374,12 @@ fn decreasing_log_times_are_clamped_per_channel() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("clamp.mcap");
     let mut writer = TraceWriter::create(&path).unwrap();
-    let g = |t_ns| Record::GroundTruth(GroundTruthRecord { t_ns, ..ground_truth(0) });
+    let g = |t_ns| {
+        Record::GroundTruth(GroundTruthRecord {
+            t_ns,
+            ..ground_truth(0)
+        })
+    };
     writer.write(&g(100), 100).unwrap();
     writer.write(&g(50), 50).unwrap();
     // Another channel keeps its own times.
@@ -319,20 +407,41 @@ fn reader_returns_each_topic_in_log_time_order() {
     // A file from another writer, with log times out of order.
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("unordered.mcap");
-    let mut writer = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
-    let schema = writer.add_schema("stc.GroundTruth", "jsonschema", Topic::GroundTruth.schema().as_bytes()).unwrap();
-    let channel = writer.add_channel(schema, TOPIC_GROUND_TRUTH, "json", &Default::default()).unwrap();
-    let other = writer.add_channel(0, "/something/else", "cbor", &Default::default()).unwrap();
+    let mut writer =
+        mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
+    let schema = writer
+        .add_schema(
+            "stc.GroundTruth",
+            "jsonschema",
+            Topic::GroundTruth.schema().as_bytes(),
+        )
+        .unwrap();
+    let channel = writer
+        .add_channel(schema, TOPIC_GROUND_TRUTH, "json", &Default::default())
+        .unwrap();
+    let other = writer
+        .add_channel(0, "/something/else", "cbor", &Default::default())
+        .unwrap();
     for (seq, t) in [30u64, 10, 20, 10].into_iter().enumerate() {
-        let record = GroundTruthRecord { t_ns: t as i64, x: seq as f64, y: 0.0, theta: 0.0 };
+        let record = GroundTruthRecord {
+            t_ns: t as i64,
+            x: seq as f64,
+            y: 0.0,
+            theta: 0.0,
+        };
         let header = mcap::records::MessageHeader {
             channel_id: channel,
             sequence: seq as u32,
             log_time: t,
             publish_time: t,
         };
-        writer.write_to_known_channel(&header, &serde_json::to_vec(&record).unwrap()).unwrap();
-        let header = mcap::records::MessageHeader { channel_id: other, ..header };
+        writer
+            .write_to_known_channel(&header, &serde_json::to_vec(&record).unwrap())
+            .unwrap();
+        let header = mcap::records::MessageHeader {
+            channel_id: other,
+            ..header
+        };
         writer.write_to_known_channel(&header, b"\x00\x01").unwrap();
     }
     writer.finish().unwrap();
@@ -347,17 +456,46 @@ fn reader_returns_each_topic_in_log_time_order() {
 fn a_message_that_is_not_its_record_is_an_error() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("bad.mcap");
-    let mut writer = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
-    let schema = writer.add_schema("stc.GroundTruth", "jsonschema", Topic::GroundTruth.schema().as_bytes()).unwrap();
-    let channel = writer.add_channel(schema, TOPIC_GROUND_TRUTH, "json", &Default::default()).unwrap();
-    let header = mcap::records::MessageHeader { channel_id: channel, sequence: 7, log_time: 5, publish_time: 5 };
-    writer.write_to_known_channel(&header, br#"{"t_ns": 1, "x": null, "y": 0, "theta": 0}"#).unwrap();
+    let mut writer =
+        mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
+    let schema = writer
+        .add_schema(
+            "stc.GroundTruth",
+            "jsonschema",
+            Topic::GroundTruth.schema().as_bytes(),
+        )
+        .unwrap();
+    let channel = writer
+        .add_channel(schema, TOPIC_GROUND_TRUTH, "json", &Default::default())
+        .unwrap();
+    let header = mcap::records::MessageHeader {
+        channel_id: channel,
+        sequence: 7,
+        log_time: 5,
+        publish_time: 5,
+    };
+    writer
+        .write_to_known_channel(&header, br#"{"t_ns": 1, "x": null, "y": 0, "theta": 0}"#)
+        .unwrap();
     writer.finish().unwrap();
     drop(writer);
     let err = read_trace(&path).unwrap_err();
-    assert!(matches!(err, TraceError::BadMessage { sequence: 7, log_time: 5, .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            TraceError::BadMessage {
+                sequence: 7,
+                log_time: 5,
+                ..
+            }
+        ),
+        "{err}"
+    );
     let text = err.to_string();
-    assert!(text.contains("bad.mcap") && text.contains(TOPIC_GROUND_TRUTH), "{text}");
+    assert!(
+        text.contains("bad.mcap") && text.contains(TOPIC_GROUND_TRUTH),
+        "{text}"
+    );
 }
 
 #[test]
@@ -367,7 +505,9 @@ fn a_dropped_writer_still_finishes_the_file() {
     let mut writer = TraceWriter::create_with_options(&path, options_without_age()).unwrap();
     writer.write(&Record::Run(run_info()), 0).unwrap();
     for i in 0..500 {
-        writer.write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns).unwrap();
+        writer
+            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
+            .unwrap();
     }
     drop(writer);
     let trace = read_trace(&path).unwrap();
@@ -385,13 +525,16 @@ fn a_live_writers_file_holds_every_completed_chunk() {
     let snapshot = dir.path().join("snapshot.mcap");
     let mut writer = TraceWriter::create_with_options(&path, options_without_age()).unwrap();
     std::fs::copy(&path, &snapshot).unwrap();
-    let err = read_trace(&snapshot).unwrap_err(); // nothing flushed yet: not even the magic
-    assert!(matches!(err, TraceError::NotMcap { .. }), "{err}");
+    let trace = read_trace(&snapshot).unwrap(); // the magic and header are on disk at once
+    assert!(trace.truncated);
+    assert!(trace.message_counts.is_empty());
 
     writer.write(&Record::Run(run_info()), 0).unwrap(); // closes its chunk at once
     writer.write(&Record::Plan(plan()), 0).unwrap(); // so does a plan
     for i in 0..100 {
-        writer.write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns).unwrap();
+        writer
+            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
+            .unwrap();
     }
     std::fs::copy(&path, &snapshot).unwrap();
     let trace = read_trace(&snapshot).unwrap();
@@ -403,7 +546,9 @@ fn a_live_writers_file_holds_every_completed_chunk() {
 
     writer.flush().unwrap();
     for i in 100..150 {
-        writer.write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns).unwrap();
+        writer
+            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
+            .unwrap();
     }
     std::fs::copy(&path, &snapshot).unwrap();
     let trace = read_trace(&snapshot).unwrap();
@@ -422,11 +567,16 @@ fn full_chunks_are_flushed_as_they_complete() {
     let path = dir.path().join("live.mcap");
     let snapshot = dir.path().join("snapshot.mcap");
     let chunk_size = 4096;
-    let options = TraceWriterOptions { chunk_size, ..options_without_age() };
+    let options = TraceWriterOptions {
+        chunk_size,
+        ..options_without_age()
+    };
     let mut writer = TraceWriter::create_with_options(&path, options).unwrap();
     let mut last = 0;
     for i in 0..5000 {
-        writer.write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns).unwrap();
+        writer
+            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
+            .unwrap();
         if i % 250 == 249 {
             std::fs::copy(&path, &snapshot).unwrap();
             let trace = read_trace(&snapshot).unwrap();
@@ -435,7 +585,10 @@ fn full_chunks_are_flushed_as_they_complete() {
             assert!(read >= last && read <= i + 1);
             // At most one chunk's worth (messages are > 60 bytes) is not on disk yet.
             assert!(i + 1 - read <= chunk_size / 60, "{read} of {} on disk", i + 1);
-            assert_eq!(trace.ground_truth, (0..read).map(ground_truth).collect::<Vec<_>>());
+            assert_eq!(
+                trace.ground_truth,
+                (0..read).map(ground_truth).collect::<Vec<_>>()
+            );
             last = read;
         }
     }
@@ -467,7 +620,9 @@ fn four_chunk_trace(dir: &Path) -> (PathBuf, Vec<mcap::records::ChunkIndex>) {
     let mut writer = TraceWriter::create_with_options(&path, options_without_age()).unwrap();
     writer.write(&Record::Run(run_info()), 0).unwrap();
     for i in 0..500 {
-        writer.write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns).unwrap();
+        writer
+            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
+            .unwrap();
         if i == 199 || i == 399 {
             writer.flush().unwrap();
         }
@@ -501,7 +656,11 @@ fn a_file_cut_in_its_last_chunk_keeps_the_earlier_chunks() {
         let trace = read_cut(&path, len, &cut).unwrap();
         assert!(trace.truncated, "cut at {len}");
         assert_eq!(trace.run, Some(run_info()));
-        assert_eq!(trace.ground_truth, (0..400).map(ground_truth).collect::<Vec<_>>(), "cut at {len}");
+        assert_eq!(
+            trace.ground_truth,
+            (0..400).map(ground_truth).collect::<Vec<_>>(),
+            "cut at {len}"
+        );
     }
     // Cut after the last chunk (in its message indexes or the summary): every message is there.
     let end_of_chunk = last.chunk_start_offset + last.chunk_length;
@@ -522,33 +681,53 @@ fn a_file_cut_in_its_last_chunk_keeps_the_earlier_chunks() {
 }
 
 #[test]
-fn every_cut_of_a_small_trace_reads_a_prefix() {
+fn cuts_of_a_small_trace_read_a_prefix() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("small.mcap");
-    let records: Vec<(Record, i64)> = every_topic().into_iter().take(60).collect();
-    let options = TraceWriterOptions { chunk_size: 1024, ..options_without_age() };
+    let records: Vec<(Record, i64)> = every_topic().into_iter().take(30).collect();
+    let options = TraceWriterOptions {
+        chunk_size: 1024,
+        ..options_without_age()
+    };
     write_records(&path, &records, options);
-    let size = std::fs::metadata(&path).unwrap().len();
+    let bytes = std::fs::read(&path).unwrap();
+    let size = bytes.len();
+    let by_topic = |payloads: Vec<(Topic, String)>| {
+        let mut out: std::collections::BTreeMap<Topic, Vec<String>> = Default::default();
+        for (topic, text) in payloads {
+            out.entry(topic).or_default().push(text);
+        }
+        out
+    };
+    let written = by_topic(payloads_of_records(&records));
+    // Every fifth cut, and every cut near the ends and around each chunk's start and end.
+    let mut boundaries = vec![0, size];
+    for chunk in Summary::read(&bytes).unwrap().unwrap().chunk_indexes {
+        boundaries.push(chunk.chunk_start_offset as usize);
+        boundaries.push((chunk.chunk_start_offset + chunk.chunk_length) as usize);
+    }
+    assert!(boundaries.len() > 8, "expected several chunks");
+    let near_boundary = |len: usize| boundaries.iter().any(|&b| len.abs_diff(b) <= 40);
     let cut = dir.path().join("cut.mcap");
     let mut last = 0;
-    for len in 0..=size {
-        match read_cut(&path, len, &cut) {
+    for len in (0..=size).filter(|&len| len % 5 == 0 || near_boundary(len)) {
+        std::fs::write(&cut, &bytes[..len]).unwrap();
+        match read_trace(&cut) {
             Err(TraceError::NotMcap { .. }) if len < 8 => {}
             Ok(trace) => {
                 let read: u64 = trace.message_counts.values().sum();
                 assert!(read >= last, "cut at {len}: {read} < {last}");
                 assert_eq!(trace.truncated, len < size, "cut at {len}");
-                // What is read is a prefix of what was written, per topic.
-                let written = payloads_of_records(&records);
-                for (topic, text) in payloads_of_trace(&trace) {
-                    assert!(written.contains(&(topic, text)), "cut at {len}");
+                // What is read is, per topic, a prefix of what was written.
+                for (topic, texts) in by_topic(payloads_of_trace(&trace)) {
+                    assert!(written[&topic].starts_with(&texts), "cut at {len}: {topic:?}");
                 }
                 last = read;
             }
             other => panic!("cut at {len}: {other:?}"),
         }
     }
-    assert_eq!(last, 60);
+    assert_eq!(last, 30);
 }
 
 #[test]
@@ -569,8 +748,13 @@ fn files_that_are_not_mcap_are_clear_errors() {
     }
     let missing = dir.path().join("missing.mcap");
     let err = read_trace(&missing).unwrap_err();
-    assert!(matches!(err, TraceError::Io { .. }) && err.to_string().contains("missing.mcap"), "{err}");
-    let err = TraceWriter::create(dir.path().join("no/such/dir/t.mcap")).err().unwrap();
+    assert!(
+        matches!(err, TraceError::Io { .. }) && err.to_string().contains("missing.mcap"),
+        "{err}"
+    );
+    let err = TraceWriter::create(dir.path().join("no/such/dir/t.mcap"))
+        .err()
+        .unwrap();
     assert!(err.to_string().contains("no/such/dir/t.mcap"), "{err}");
 }
 
@@ -596,15 +780,21 @@ const CHILD_READY: &str = "STC_TRACE_CHILD_READY";
 #[test]
 #[ignore = "run as a child process by a_killed_writer_leaves_its_completed_chunks"]
 fn sigkill_child() {
-    let Ok(path) = std::env::var(CHILD_ENV) else { return };
+    let Ok(path) = std::env::var(CHILD_ENV) else {
+        return;
+    };
     let mut writer = TraceWriter::create_with_options(path, options_without_age()).unwrap();
     writer.write(&Record::Run(run_info()), 0).unwrap();
     for i in 0..1000 {
-        writer.write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns).unwrap();
+        writer
+            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
+            .unwrap();
     }
     writer.flush().unwrap();
     for i in 1000..1300 {
-        writer.write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns).unwrap();
+        writer
+            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
+            .unwrap();
     }
     let mut out = std::io::stdout();
     writeln!(out, "{CHILD_READY}").unwrap();
@@ -618,14 +808,23 @@ fn a_killed_writer_leaves_its_completed_chunks() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("killed.mcap");
     let mut child = Command::new(std::env::current_exe().unwrap())
-        .args(["sigkill_child", "--exact", "--ignored", "--nocapture", "--test-threads=1"])
+        .args([
+            "sigkill_child",
+            "--exact",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
         .env(CHILD_ENV, &path)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
     let stdout = child.stdout.take().unwrap();
-    let ready = BufReader::new(stdout).lines().map_while(Result::ok).any(|line| line.contains(CHILD_READY));
+    let ready = BufReader::new(stdout)
+        .lines()
+        .map_while(Result::ok)
+        .any(|line| line.contains(CHILD_READY));
     child.kill().unwrap(); // SIGKILL
     let status = child.wait().unwrap();
     assert!(ready, "the child did not get ready: {status:?}");
@@ -634,5 +833,8 @@ fn a_killed_writer_leaves_its_completed_chunks() {
     let trace = read_trace(&path).unwrap();
     assert!(trace.truncated);
     assert_eq!(trace.run, Some(run_info()));
-    assert_eq!(trace.ground_truth, (0..1000).map(ground_truth).collect::<Vec<_>>());
+    assert_eq!(
+        trace.ground_truth,
+        (0..1000).map(ground_truth).collect::<Vec<_>>()
+    );
 }

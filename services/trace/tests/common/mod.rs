@@ -17,7 +17,7 @@ pub const TRICKY: [f64; 10] = [
     -f64::MAX,
     1.0 / 3.0,
     std::f64::consts::PI,
-    123456789.123456789,
+    123_456_789.123_456_79,
     -2.2250738585072014e-308,
 ];
 
@@ -37,10 +37,22 @@ pub fn run_info() -> RunInfo {
 pub fn plan() -> PlanRecord {
     PlanRecord {
         version: 3,
-        start: PoseRecord { x: TRICKY[0], y: TRICKY[1], theta: TRICKY[7] },
+        start: PoseRecord {
+            x: TRICKY[0],
+            y: TRICKY[1],
+            theta: TRICKY[7],
+        },
         segments: vec![
-            SegmentRecord { duration_ns: 5_000_000_000, v: 0.2, w: 0.0 },
-            SegmentRecord { duration_ns: 1, v: TRICKY[2], w: TRICKY[6] },
+            SegmentRecord {
+                duration_ns: 5_000_000_000,
+                v: 0.2,
+                w: 0.0,
+            },
+            SegmentRecord {
+                duration_ns: 1,
+                v: TRICKY[2],
+                w: TRICKY[6],
+            },
         ],
     }
 }
@@ -139,12 +151,21 @@ pub fn every_topic() -> Vec<(Record, i64)> {
         let g = ground_truth(i);
         out.push((Record::GroundTruth(g), g.t_ns));
         if i % 100 == 0 {
-            out.push((Record::RobotPose(PoseInFrame::from_planar(g.t_ns, g.x, g.y, g.theta)), g.t_ns));
-            out.push((Record::ReferencePose(PoseInFrame::from_planar(g.t_ns, 1.0, 2.0, -3.0)), g.t_ns));
+            out.push((
+                Record::RobotPose(PoseInFrame::from_planar(g.t_ns, g.x, g.y, g.theta)),
+                g.t_ns,
+            ));
+            out.push((
+                Record::ReferencePose(PoseInFrame::from_planar(g.t_ns, 1.0, 2.0, -3.0)),
+                g.t_ns,
+            ));
         }
     }
     out.push((Record::ChannelLoad(channel_load(1)), 1_000_000_000));
-    out.push((Record::Log(Log::new(5, LogLevel::Warning, "monitor", "late \"command\"\n")), 5));
+    out.push((
+        Record::Log(Log::new(5, LogLevel::Warning, "monitor", "late \"command\"\n")),
+        5,
+    ));
     let mut log = Log::new(6, LogLevel::Fatal, "robot", "stopped");
     log.file = "robot.rs".into();
     log.line = 42;
@@ -192,7 +213,9 @@ pub fn validate(schema: &Value, value: &Value, at: &str) -> Result<(), String> {
         }
     }
     for (keyword, below) in [("minimum", true), ("maximum", false)] {
-        let Some(bound) = schema.get(keyword) else { continue };
+        let Some(bound) = schema.get(keyword) else {
+            continue;
+        };
         let outside = match (as_i128(value), as_i128(bound)) {
             (Some(v), Some(b)) => (v < b) == below && v != b,
             _ => match (value.as_f64(), bound.as_f64()) {
@@ -215,7 +238,12 @@ pub fn validate(schema: &Value, value: &Value, at: &str) -> Result<(), String> {
         }
     }
     if let Some(options) = schema.get("oneOf") {
-        let matching = options.as_array().unwrap().iter().filter(|s| validate(s, value, at).is_ok()).count();
+        let matching = options
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|s| validate(s, value, at).is_ok())
+            .count();
         if matching != 1 {
             return fail(format!("matches {matching} of oneOf, not exactly 1"));
         }

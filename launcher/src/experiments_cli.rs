@@ -1,0 +1,445 @@
+//! `stc montecarlo` (the paper's Tables 1–3 and the error-threshold sweep) and `stc plot`
+//! (the paper's figures), on top of the `stc-experiments` crate.
+//!
+//! Every run goes through a runner `Fn(&RunSpec) -> anyhow::Result<RunReport>`:
+//! [`run_montecarlo`] uses the in-process simulator; [`run_montecarlo_with`] is the hook for
+//! another runner (e.g. the five-process system over IPC for `--via-ipc`).
+
+use crate::input::ScenarioArgs;
+use crate::CommandError;
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use stc_core::{RunReport, RunSpec};
+use stc_experiments::claims::{claims, claims_to_markdown, claims_to_text};
+use stc_experiments::format::{sweep_to_csv, sweep_to_markdown, sweep_to_text, to_csv, to_markdown, to_text};
+use stc_experiments::plot::{rule_slug, traced_plot_data, write_figures, FigureOptions};
+use stc_experiments::sweep::{sweep_error, sweep_runs, SWEEP_GRID};
+use stc_experiments::{build_table, total_runs, ExperimentError, MonteCarloConfig, TableId};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Arguments of `stc montecarlo`.
+#[derive(Args, Debug, Clone)]
+pub struct MontecarloArgs {
+    /// Which of the paper's tables: 1 (reaching a point), 2 (trajectory tracking) or
+    /// 3 (the experiment: approach, then the eight).
+    #[arg(long, value_name = "N")]
+    pub table: u32,
+    /// Runs per strategy (random initial poses; Tables 1 and 2 only).
+    #[arg(long, default_value_t = 100, value_name = "N")]
+    pub runs: u64,
+    /// Seed of the initial poses: the same seed gives the same table on any machine.
+    #[arg(long, default_value_t = 1, value_name = "S")]
+    pub seed: u64,
+    /// Worker threads [default: all cores]; results do not depend on it.
+    #[arg(long, value_name = "N")]
+    pub jobs: Option<usize>,
+    /// Also write the table as CSV to this file.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Also write the table as Markdown to this file.
+    #[arg(long, value_name = "FILE")]
+    pub markdown: Option<PathBuf>,
+    /// Instead of the table, sweep the error rule (12) over a grid of thresholds on the
+    /// table's runs and show which three the documented rule picks.
+    #[arg(long)]
+    pub sweep_error: bool,
+    /// Override the largest start distance of the table's initial poses (m; Tables 1, 2).
+    #[arg(long, value_name = "METRES")]
+    pub start_radius: Option<f64>,
+}
+
+/// Image formats of `stc plot`.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FigureFormat {
+    /// PNG only.
+    Png,
+    /// SVG only.
+    Svg,
+    /// PNG and SVG.
+    Both,
+}
+
+/// Arguments of `stc plot`.
+#[derive(Args, Debug, Clone)]
+pub struct PlotArgs {
+    /// A recorded trace (MCAP) to plot instead of simulating.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["preset", "scenario", "trigger"])]
+    pub trace: Option<PathBuf>,
+    /// The scenario to simulate in process and plot.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Folder for the figures (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Figure width (px).
+    #[arg(long, default_value_t = 1024)]
+    pub width: u32,
+    /// Figure height (px).
+    #[arg(long, default_value_t = 768)]
+    pub height: u32,
+    /// Which image formats to write.
+    #[arg(long, value_enum, default_value_t = FigureFormat::Both)]
+    pub format: FigureFormat,
+}
+
+fn input(msg: impl Into<String>) -> CommandError {
+    CommandError::Input(msg.into())
+}
+
+fn experiment_error(e: ExperimentError) -> CommandError {
+    match e {
+        ExperimentError::Config(msg) => CommandError::Input(msg),
+        ExperimentError::Scenario(e) => CommandError::Input(e.to_string()),
+        other => CommandError::Runtime(other.into()),
+    }
+}
+
+/// Checks that `path` can be written, without leaving a file behind if it did not exist.
+fn check_writable(path: &Path, flag: &str) -> Result<(), CommandError> {
+    let existed = path.exists();
+    if path.is_dir() {
+        return Err(input(format!("{flag} {}: is a directory", path.display())));
+    }
+    std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(path)
+        .map_err(|e| input(format!("{flag} {}: cannot write there: {e}", path.display())))?;
+    if !existed {
+        let _ = std::fs::remove_file(path);
+    }
+    Ok(())
+}
+
+fn write_file(path: &Path, text: &str) -> Result<(), CommandError> {
+    std::fs::write(path, text)
+        .map_err(|e| CommandError::Runtime(anyhow::anyhow!("cannot write {}: {e}", path.display())))
+}
+
+/// A progress bar on stderr when it is a terminal, hidden otherwise.
+fn progress_bar(total: u64, what: &str) -> ProgressBar {
+    let target = if std::io::stderr().is_terminal() {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let bar = ProgressBar::with_draw_target(Some(total), target);
+    if let Ok(style) =
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} runs  {elapsed_precise} (eta {eta})")
+    {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_message(what.to_string());
+    bar
+}
+
+/// The validated configuration of a `stc montecarlo` command line.
+struct Plan {
+    table: TableId,
+    cfg: MonteCarloConfig,
+}
+
+fn validate(args: &MontecarloArgs) -> Result<Plan, CommandError> {
+    let table = TableId::from_number(args.table)
+        .ok_or_else(|| input(format!("--table must be 1, 2 or 3 (got {})", args.table)))?;
+    let cfg = MonteCarloConfig {
+        runs: args.runs,
+        seed: args.seed,
+        jobs: args.jobs,
+        start_radius: args.start_radius,
+    };
+    cfg.validate().map_err(experiment_error)?;
+    if args.start_radius.is_some() && !table.is_monte_carlo() {
+        return Err(input(
+            "--start-radius applies to the Monte Carlo tables 1 and 2 only",
+        ));
+    }
+    if let Some(p) = &args.csv {
+        check_writable(p, "--csv")?;
+    }
+    if let Some(p) = &args.markdown {
+        check_writable(p, "--markdown")?;
+    }
+    Ok(Plan { table, cfg })
+}
+
+/// `stc montecarlo` with the in-process simulator.
+pub fn run_montecarlo(args: &MontecarloArgs) -> Result<(), CommandError> {
+    run_montecarlo_with(args, &stc_experiments::in_process)
+}
+
+/// `stc montecarlo` with any runner of one scenario: the hook for running the tables
+/// through something else than the in-process simulator (e.g. `--via-ipc`).
+///
+/// Input is validated (table number, runs, jobs, output files) before anything runs.
+pub fn run_montecarlo_with<R>(args: &MontecarloArgs, runner: &R) -> Result<(), CommandError>
+where
+    R: Fn(&RunSpec) -> anyhow::Result<RunReport> + Sync,
+{
+    let Plan { table, cfg } = validate(args)?;
+    let started = Instant::now();
+    let (text, csv, markdown, count) = if args.sweep_error {
+        let count = sweep_runs(table, SWEEP_GRID.len(), cfg.runs);
+        let bar = progress_bar(count, &format!("sweep table {}", table.number()));
+        let sweep =
+            sweep_error(table, &SWEEP_GRID, &cfg, runner, &|| bar.inc(1)).map_err(experiment_error)?;
+        bar.finish_and_clear();
+        (
+            sweep_to_text(&sweep),
+            sweep_to_csv(&sweep),
+            sweep_to_markdown(&sweep),
+            count,
+        )
+    } else {
+        let count = total_runs(table, cfg.runs);
+        let bar = progress_bar(count, &format!("table {}", table.number()));
+        let result = build_table(table, &cfg, runner, &|| bar.inc(1)).map_err(experiment_error)?;
+        bar.finish_and_clear();
+        let claims = claims(&result);
+        (
+            format!("{}\n{}", to_text(&result), claims_to_text(&claims)),
+            to_csv(&result),
+            format!("{}\n{}", to_markdown(&result), claims_to_markdown(&claims)),
+            count,
+        )
+    };
+    let elapsed = started.elapsed().as_secs_f64();
+    print!("{text}");
+    if let Some(p) = &args.csv {
+        write_file(p, &csv)?;
+    }
+    if let Some(p) = &args.markdown {
+        write_file(p, &markdown)?;
+    }
+    let threads = cfg
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    eprintln!("{count} runs in {elapsed:.2} s on {threads} thread(s)");
+    Ok(())
+}
+
+/// `stc plot`: the paper's figures of one run, as PNG and/or SVG in `--out`.
+pub fn run_plot(args: &PlotArgs) -> Result<(), CommandError> {
+    if let Some(trace) = &args.trace {
+        return Err(input(format!(
+            "--trace {}: plotting recorded traces is not supported yet (the MCAP reader of \
+             stc-trace is not wired in); use --preset NAME [--trigger RULE] or --scenario FILE",
+            trace.display()
+        )));
+    }
+    if !(200..=8000).contains(&args.width) || !(200..=8000).contains(&args.height) {
+        return Err(input(format!(
+            "--width and --height must be between 200 and 8000 px (got {}x{})",
+            args.width, args.height
+        )));
+    }
+    let (scenario, spec) = args.scenario.load_spec()?;
+    std::fs::create_dir_all(&args.out).map_err(|e| {
+        input(format!(
+            "--out {}: cannot create the folder: {e}",
+            args.out.display()
+        ))
+    })?;
+    let probe = args.out.join(".stc-plot-write-test");
+    std::fs::write(&probe, b"")
+        .map_err(|e| input(format!("--out {}: cannot write there: {e}", args.out.display())))?;
+    let _ = std::fs::remove_file(&probe);
+
+    let data = traced_plot_data(&spec).map_err(CommandError::Runtime)?;
+    let baseline = if matches!(spec.trigger.rule, stc_core::Rule::Continuous) {
+        None
+    } else {
+        let continuous = scenario.clone().with_trigger("continuous")?.compile()?;
+        Some(traced_plot_data(&continuous).map_err(CommandError::Runtime)?)
+    };
+    let opts = FigureOptions {
+        width: args.width,
+        height: args.height,
+        png: args.format != FigureFormat::Svg,
+        svg: args.format != FigureFormat::Png,
+    };
+    let stem = format!("{}-{}", spec.name, rule_slug(&spec.trigger.rule));
+    let files =
+        write_figures(&args.out, &stem, &data, baseline.as_ref(), &opts).map_err(CommandError::Runtime)?;
+    for f in files {
+        println!("{}", f.display());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::{Parser, Subcommand};
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(subcommand)]
+        command: Sub,
+    }
+
+    #[derive(Subcommand)]
+    enum Sub {
+        Montecarlo(MontecarloArgs),
+        Plot(PlotArgs),
+    }
+
+    fn parse(line: &[&str]) -> Sub {
+        Cli::try_parse_from(std::iter::once("stc").chain(line.iter().copied()))
+            .unwrap()
+            .command
+    }
+
+    fn montecarlo(line: &[&str]) -> MontecarloArgs {
+        match parse(line) {
+            Sub::Montecarlo(a) => a,
+            Sub::Plot(_) => unreachable!(),
+        }
+    }
+
+    fn never(_: &RunSpec) -> anyhow::Result<RunReport> {
+        panic!("a scenario ran despite bad input")
+    }
+
+    #[test]
+    fn bad_input_is_refused_before_anything_runs() {
+        let dir = tempfile::tempdir().unwrap();
+        let folder = dir.path().display().to_string();
+        let cases: [(&[&str], &str); 6] = [
+            (&["montecarlo", "--table", "4"], "--table must be 1, 2 or 3"),
+            (&["montecarlo", "--table", "1", "--runs", "0"], "--runs"),
+            (&["montecarlo", "--table", "1", "--jobs", "0"], "--jobs"),
+            (
+                &["montecarlo", "--table", "2", "--csv", "/nonexistent-dir/t.csv"],
+                "--csv",
+            ),
+            (
+                &["montecarlo", "--table", "2", "--markdown", &folder],
+                "is a directory",
+            ),
+            (
+                &["montecarlo", "--table", "3", "--start-radius", "5"],
+                "--start-radius",
+            ),
+        ];
+        for (line, needle) in cases {
+            match run_montecarlo_with(&montecarlo(line), &never) {
+                Err(CommandError::Input(msg)) => assert!(msg.contains(needle), "{line:?}: {msg}"),
+                other => panic!("{line:?}: expected an input error, got {other:?}"),
+            }
+        }
+        assert!(!Path::new("/nonexistent-dir").exists());
+    }
+
+    #[test]
+    fn a_checked_output_file_is_not_left_behind() {
+        let dir = tempfile::tempdir().unwrap();
+        let csv = dir.path().join("t.csv");
+        // The CSV path passes its check (a probe file is created and removed), then the
+        // Markdown path fails it: nothing runs and no empty CSV remains.
+        let line = [
+            "montecarlo",
+            "--table",
+            "1",
+            "--csv",
+            csv.to_str().unwrap(),
+            "--markdown",
+            "/nonexistent-dir/t.md",
+        ];
+        assert!(matches!(
+            run_montecarlo_with(&montecarlo(&line), &never),
+            Err(CommandError::Input(_))
+        ));
+        assert!(!csv.exists());
+    }
+
+    #[test]
+    fn table_3_writes_its_csv_and_markdown() {
+        let dir = tempfile::tempdir().unwrap();
+        let (csv, md) = (dir.path().join("t3.csv"), dir.path().join("t3.md"));
+        let line = [
+            "montecarlo",
+            "--table",
+            "3",
+            "--csv",
+            csv.to_str().unwrap(),
+            "--markdown",
+            md.to_str().unwrap(),
+        ];
+        run_montecarlo(&montecarlo(&line)).unwrap();
+        let csv = std::fs::read_to_string(csv).unwrap();
+        assert!(csv.starts_with("table,strategy,trigger,metric,ours,paper\n"));
+        assert_eq!(csv.lines().count(), 1 + 7 * 7);
+        let md = std::fs::read_to_string(md).unwrap();
+        assert!(md.contains("| Updates |") && md.contains("Our proposal STC (9)"));
+        assert!(md.contains("Holds in our runs"));
+    }
+
+    #[test]
+    fn plot_refuses_traces_for_now_and_bad_sizes() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().to_str().unwrap();
+        for (line, needle) in [
+            (
+                vec!["plot", "--trace", "x.mcap", "--out", out],
+                "not supported yet",
+            ),
+            (
+                vec!["plot", "--preset", "paper-reach", "--width", "10", "--out", out],
+                "--width",
+            ),
+            (vec!["plot", "--preset", "nope", "--out", out], "unknown preset"),
+        ] {
+            let Sub::Plot(args) = parse(&line) else {
+                unreachable!()
+            };
+            match run_plot(&args) {
+                Err(CommandError::Input(msg)) => assert!(msg.contains(needle), "{line:?}: {msg}"),
+                other => panic!("{line:?}: expected an input error, got {other:?}"),
+            }
+        }
+        assert!(Cli::try_parse_from([
+            "stc",
+            "plot",
+            "--trace",
+            "x",
+            "--preset",
+            "paper-reach",
+            "--out",
+            out
+        ])
+        .is_err());
+    }
+
+    #[test]
+    fn plot_writes_the_requested_formats() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().to_str().unwrap();
+        let line = [
+            "plot",
+            "--preset",
+            "paper-reach",
+            "--trigger",
+            "periodic:1",
+            "--format",
+            "png",
+            "--out",
+            out,
+        ];
+        let Sub::Plot(args) = parse(&line) else {
+            unreachable!()
+        };
+        run_plot(&args).unwrap();
+        let mut names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names.len(), 5, "{names:?}");
+        assert!(names
+            .iter()
+            .all(|n| n.starts_with("paper-reach-periodic-1-") && n.ends_with(".png")));
+    }
+}

@@ -1,0 +1,90 @@
+//! The same seed gives the same table, whatever the number of threads.
+
+use stc_experiments::montecarlo::{run_monte_carlo, MonteCarloRow};
+use stc_experiments::{build_table, in_process, MonteCarloConfig, Strategy, TableId, TableResult};
+
+fn cfg(seed: u64, jobs: usize) -> MonteCarloConfig {
+    MonteCarloConfig {
+        runs: 10,
+        seed,
+        jobs: Some(jobs),
+        start_radius: None,
+    }
+}
+
+fn table(t: TableId, c: &MonteCarloConfig) -> TableResult {
+    build_table(t, c, &in_process, &|| {}).unwrap()
+}
+
+/// Every number of a Monte Carlo table, as bits, so that equality is exact.
+fn bits(result: &TableResult) -> Vec<u64> {
+    let TableResult::MonteCarlo(t) = result else {
+        panic!("not a Monte Carlo table")
+    };
+    let row = |r: &MonteCarloRow| {
+        let mut v = vec![
+            r.updates.mean.to_bits(),
+            r.updates.std.to_bits(),
+            r.d_rms_m.mean.to_bits(),
+            r.d_rms_m.std.to_bits(),
+        ];
+        v.extend(r.runs.iter().flat_map(|f| [f.updates, f.d_rms_m.to_bits()]));
+        v
+    };
+    t.rows.iter().flat_map(row).collect()
+}
+
+#[test]
+fn same_seed_same_table_and_jobs_do_not_change_it() {
+    for t in [TableId::Reach, TableId::Track] {
+        let a = table(t, &cfg(7, 2));
+        let b = table(t, &cfg(7, 2));
+        let serial = table(t, &cfg(7, 1));
+        assert_eq!(a, b, "{t:?}: same seed twice");
+        assert_eq!(bits(&a), bits(&b));
+        assert_eq!(a, serial, "{t:?}: --jobs 1 vs --jobs 2");
+        assert_eq!(bits(&a), bits(&serial));
+        let poses = t.poses().unwrap();
+        let cheap = [Strategy::periodic(1.0)];
+        let run = |seed| run_monte_carlo(t, poses, &cheap, &cfg(seed, 2), &in_process, &|| {}).unwrap();
+        assert_ne!(
+            run(7).rows[0].runs,
+            run(8).rows[0].runs,
+            "{t:?}: another seed gives other poses"
+        );
+    }
+}
+
+#[test]
+fn table_3_is_deterministic_across_thread_counts() {
+    let a = table(TableId::Experiment, &cfg(1, 1));
+    let b = table(TableId::Experiment, &cfg(1, 2));
+    assert_eq!(a, b);
+}
+
+#[test]
+fn a_run_index_keeps_its_pose_whatever_the_number_of_runs() {
+    // Run i's pose depends on (seed, i) only: the first 5 runs of a 10-run table are the
+    // runs of a 5-run table.
+    let poses = TableId::Reach.poses().unwrap();
+    let s = [Strategy::lyapunov()];
+    let ten = run_monte_carlo(TableId::Reach, poses, &s, &cfg(3, 2), &in_process, &|| {}).unwrap();
+    let mut c5 = cfg(3, 2);
+    c5.runs = 5;
+    let five = run_monte_carlo(TableId::Reach, poses, &s, &c5, &in_process, &|| {}).unwrap();
+    assert_eq!(ten.rows[0].runs[..5], five.rows[0].runs[..]);
+}
+
+#[test]
+fn the_progress_callback_sees_every_run() {
+    let count = std::sync::atomic::AtomicU64::new(0);
+    let c = cfg(1, 2);
+    build_table(TableId::Track, &c, &in_process, &|| {
+        count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    })
+    .unwrap();
+    assert_eq!(
+        count.into_inner(),
+        stc_experiments::total_runs(TableId::Track, c.runs)
+    );
+}

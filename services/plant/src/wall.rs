@@ -1,0 +1,193 @@
+//! The plant on the wall clock: commands take effect when they arrive, measurements are taken
+//! when their instant has come, and the robot keeps moving meanwhile.
+//!
+//! Time is injected (`now`, run time in ns), so this logic is tested without a clock; the
+//! service reads the wall clock and scales it by `--speed`.
+
+use crate::{CommandRejected, PlantStep};
+use ipc_types::messages::{Command, GroundTruthHeader, Header, Measurement, PoseSampleWire};
+use stc_core::plant::{IdealPlant, PoseSample};
+use stc_core::{Nanos, RunSpec, Velocity};
+
+/// The plant's logic in real time.
+#[derive(Debug, Clone)]
+pub struct WallPlantLogic {
+    plant: IdealPlant,
+    held: Velocity,
+    horizon: Nanos,
+    grid: Nanos,
+    /// Update whose command is expected next.
+    expected_update: u64,
+    /// Sample instant of the last measurement (start of the current interval).
+    interval_start: Nanos,
+    /// Index of the update whose interval is running.
+    interval_update: u64,
+    /// The instant the next measurement is due, once a command set it.
+    deadline: Option<Nanos>,
+    samples: Vec<PoseSample>,
+    over: bool,
+}
+
+impl WallPlantLogic {
+    /// A plant at the scenario's start pose, standing still, at run time 0.
+    pub fn new(spec: &RunSpec) -> Self {
+        Self {
+            plant: IdealPlant::new(spec.start),
+            held: Velocity::ZERO,
+            horizon: spec.trigger.horizon,
+            grid: spec.metric_step,
+            expected_update: 0,
+            interval_start: 0,
+            interval_update: 0,
+            deadline: None,
+            samples: Vec::new(),
+            over: false,
+        }
+    }
+
+    /// The measurement at run time 0 (update 0).
+    pub fn first_measurement(&self) -> Measurement {
+        self.measurement(0)
+    }
+
+    fn measurement(&self, index: u64) -> Measurement {
+        let pose = self.plant.pose();
+        Measurement {
+            header: Header::at(self.plant.time()),
+            sample_time_ns: self.plant.time(),
+            x: pose.x,
+            y: pose.y,
+            theta: pose.theta,
+            update_index: index,
+        }
+    }
+
+    /// When the next measurement is due (run time), if a command set it.
+    pub fn deadline(&self) -> Option<Nanos> {
+        self.deadline
+    }
+
+    /// True once the horizon has been reached.
+    pub fn is_over(&self) -> bool {
+        self.over
+    }
+
+    /// Moves the robot under the held command until `now`, collecting ground truth.
+    fn advance(&mut self, now: Nanos) {
+        let until = now.min(self.horizon).max(self.plant.time());
+        self.plant.hold(self.held, until, self.grid, &mut self.samples);
+    }
+
+    /// A command arriving at run time `now`: the robot moves under the old command until
+    /// then and under the new one from then on.
+    pub fn on_command(&mut self, cmd: &Command, now: Nanos) -> Result<(), CommandRejected> {
+        if self.over {
+            return Err(CommandRejected::RunOver);
+        }
+        if !(cmd.v.is_finite() && cmd.w.is_finite()) {
+            return Err(CommandRejected::NotFinite(cmd.update_index));
+        }
+        if cmd.update_index != self.expected_update {
+            return Err(CommandRejected::UnexpectedUpdate {
+                expected: self.expected_update,
+                got: cmd.update_index,
+            });
+        }
+        if cmd.t_k_ns != self.interval_start || cmd.t_next_ns <= cmd.t_k_ns || cmd.t_next_ns > self.horizon {
+            return Err(CommandRejected::BadTimes {
+                index: cmd.update_index,
+                t_k: cmd.t_k_ns,
+                t_next: cmd.t_next_ns,
+                now: self.interval_start,
+            });
+        }
+        self.advance(now);
+        self.held = Velocity::new(cmd.v, cmd.w);
+        self.deadline = Some(cmd.t_next_ns);
+        self.expected_update += 1;
+        Ok(())
+    }
+
+    /// The deadline has come (`now ≥ deadline`): sample, and close the interval's ground truth.
+    pub fn on_deadline(&mut self, now: Nanos) -> Option<PlantStep> {
+        let deadline = self.deadline?;
+        if now < deadline {
+            return None;
+        }
+        let is_final = deadline >= self.horizon;
+        self.advance(if is_final { self.horizon } else { now });
+        let ground_truth = GroundTruthHeader {
+            header: Header::at(self.interval_start),
+            update_index: self.interval_update,
+            interval_start_ns: self.interval_start,
+            interval_end_ns: self.plant.time(),
+            is_final: is_final as u8,
+        };
+        let samples = self.samples.drain(..).map(|s| PoseSampleWire::from(&s)).collect();
+        self.deadline = None;
+        self.over = is_final;
+        self.interval_start = self.plant.time();
+        self.interval_update = self.expected_update;
+        let measurement = (!is_final).then(|| self.measurement(self.expected_update));
+        Some(PlantStep {
+            ground_truth,
+            samples,
+            measurement,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> RunSpec {
+        stc_core::preset("paper-reach").unwrap().compile().unwrap()
+    }
+
+    fn command(index: u64, t_k: Nanos, t_next: Nanos, v: f64) -> Command {
+        Command {
+            header: Header::at(t_k),
+            update_index: index,
+            v,
+            w: 0.0,
+            t_k_ns: t_k,
+            t_next_ns: t_next,
+            apply_from_ns: t_k,
+        }
+    }
+
+    #[test]
+    fn a_late_command_leaves_the_robot_under_the_old_one_until_it_arrives() {
+        let mut p = WallPlantLogic::new(&spec());
+        assert_eq!(p.first_measurement().sample_time_ns, 0);
+        // Command 0 (v = −1 m/s, heading π: moves +x) arrives 2 ms late.
+        p.on_command(&command(0, 0, 10_000_000, -1.0), 2_000_000).unwrap();
+        assert_eq!(p.deadline(), Some(10_000_000));
+        assert!(p.on_deadline(9_999_999).is_none());
+        // Sampled 0.5 ms late: the robot moved for 10.5 − 2 = 8.5 ms.
+        let step = p.on_deadline(10_500_000).unwrap();
+        let m = step.measurement.unwrap();
+        assert_eq!((m.update_index, m.sample_time_ns), (1, 10_500_000));
+        assert!((m.x - (-10.0 + 0.0085)).abs() < 1e-12, "{}", m.x);
+        assert_eq!(step.samples.len(), 11);
+        assert_eq!(step.ground_truth.interval_end_ns, 10_500_000);
+        // The next command must refer to the actual sample instant.
+        assert!(p
+            .on_command(&command(1, 10_000_000, 20_000_000, 0.0), 11_000_000)
+            .is_err());
+        assert!(p
+            .on_command(&command(1, 10_500_000, 20_000_000, 0.0), 11_000_000)
+            .is_ok());
+    }
+
+    #[test]
+    fn the_last_interval_stops_at_the_horizon() {
+        let s = spec();
+        let mut p = WallPlantLogic::new(&s);
+        p.on_command(&command(0, 0, s.trigger.horizon, 0.0), 0).unwrap();
+        let step = p.on_deadline(s.trigger.horizon + 3_000_000).unwrap();
+        assert!(step.measurement.is_none() && p.is_over());
+        assert_eq!(step.samples.len() as i64, s.trigger.horizon / s.metric_step);
+    }
+}

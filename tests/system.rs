@@ -1,0 +1,387 @@
+//! The whole system through `stc run`: five processes over iceoryx2, against the in-process
+//! simulator, with the monitor's accounting, the trace and the launcher's supervision.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn stc() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_stc"))
+}
+
+fn output(args: &[&str]) -> Output {
+    stc().args(args).output().expect("stc runs")
+}
+
+fn json(o: &Output) -> Value {
+    assert!(
+        o.status.success(),
+        "stc failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).expect("JSON on stdout")
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("file exists")).expect("valid JSON")
+}
+
+/// Processes whose command line mentions `needle` (the run's unique output folder).
+fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(raw) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let cmdline = String::from_utf8_lossy(&raw).replace('\0', " ");
+        if cmdline.contains(needle) && pid != std::process::id() {
+            found.push((pid, cmdline));
+        }
+    }
+    found
+}
+
+/// One `stc run` against `stc simulate` for the same scenario and rule.
+fn check_against_simulate(preset: &str, trigger: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let out_s = out.to_string_lossy().to_string();
+    let sim = json(&output(&[
+        "simulate",
+        "--preset",
+        preset,
+        "--trigger",
+        trigger,
+        "--json",
+    ]));
+    let run = json(&output(&[
+        "run",
+        "--preset",
+        preset,
+        "--trigger",
+        trigger,
+        "--out",
+        &out_s,
+        "--json",
+    ]));
+    let summary = read_json(&out.join("summary.json"));
+    assert_eq!(run, summary, "stdout and summary.json differ");
+    // Every field of the in-process report is equal, floats bit for bit (JSON prints the
+    // shortest representation that round-trips, so equal text means equal bits).
+    for (key, value) in sim.as_object().unwrap() {
+        assert_eq!(&summary[key], value, "{preset} {trigger}: field {key} differs");
+    }
+    let updates = summary["updates"].as_u64().unwrap();
+    assert_eq!(summary["clock"], "sim");
+    assert_eq!(summary["uplink_publishes"].as_u64().unwrap(), updates);
+    assert_eq!(summary["downlink_publishes"].as_u64().unwrap(), updates);
+    assert_eq!(summary["wireless_accesses"].as_u64().unwrap(), 2 * updates);
+    assert_eq!(summary["uplink_published_by_plant"].as_u64().unwrap(), updates);
+    assert_eq!(
+        summary["downlink_published_by_scheduler"].as_u64().unwrap(),
+        updates
+    );
+    assert_eq!(summary["unaccounted_publishes"].as_u64().unwrap(), 0);
+    assert!(summary["channel_utilisation"].as_f64().unwrap() > 0.0);
+    // The trace alone gives the same summary.
+    let trace = out.join("trace.mcap");
+    let report = json(&output(&["report", &trace.to_string_lossy(), "--json"]));
+    assert_eq!(
+        report, summary,
+        "{preset} {trigger}: stc report differs from summary.json"
+    );
+    assert!(processes_mentioning(&out_s).is_empty(), "processes left behind");
+}
+
+const RULES: [&str; 5] = [
+    "lyapunov",
+    "periodic:0.1",
+    "periodic:1",
+    "error:0.25",
+    "continuous",
+];
+
+#[test]
+fn paper_reach_under_every_rule_equals_simulate() {
+    for rule in RULES {
+        check_against_simulate("paper-reach", rule);
+    }
+}
+
+#[test]
+fn paper_track_under_every_rule_equals_simulate() {
+    for rule in RULES {
+        check_against_simulate("paper-track", rule);
+    }
+}
+
+#[test]
+fn paper_experiment_under_every_rule_equals_simulate() {
+    for rule in RULES {
+        check_against_simulate("paper-experiment", rule);
+    }
+}
+
+#[test]
+fn a_sim_run_repeats_identically() {
+    let dir = tempfile::tempdir().unwrap();
+    let runs: Vec<Value> = (0..2)
+        .map(|i| {
+            let out = dir.path().join(format!("run{i}"));
+            json(&output(&[
+                "run",
+                "--preset",
+                "paper-experiment",
+                "--out",
+                &out.to_string_lossy(),
+                "--json",
+            ]))
+        })
+        .collect();
+    assert_eq!(runs[0], runs[1]);
+}
+
+fn spawn_run(args: &[&str]) -> Child {
+    stc()
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("stc starts")
+}
+
+fn wait_for_services(needle: &str, count: usize) -> Vec<(u32, String)> {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let services: Vec<_> = processes_mentioning(needle)
+            .into_iter()
+            .filter(|(_, c)| c.contains(" service "))
+            .collect();
+        if services.len() >= count || Instant::now() > deadline {
+            return services;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn wait_with_deadline(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
+    let deadline = Instant::now() + limit;
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return Some(status);
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn a_killed_service_stops_the_run_and_the_next_run_works() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("killed");
+    let out_s = out.to_string_lossy().to_string();
+    // A wall-clock run that would last 80 s.
+    let mut launcher = spawn_run(&[
+        "run",
+        "--preset",
+        "paper-track",
+        "--clock",
+        "wall",
+        "--out",
+        &out_s,
+    ]);
+    let services = wait_for_services(&out_s, 5);
+    assert_eq!(services.len(), 5, "{services:?}");
+    std::thread::sleep(Duration::from_millis(300));
+    let (plant, _) = services
+        .iter()
+        .find(|(_, c)| c.contains("service plant"))
+        .expect("plant runs")
+        .clone();
+    let killed_at = Instant::now();
+    unsafe {
+        libc::kill(plant as i32, libc::SIGKILL);
+    }
+    let status = wait_with_deadline(&mut launcher, Duration::from_secs(10)).expect("launcher exits");
+    let took = killed_at.elapsed();
+    eprintln!("launcher exited {took:?} after SIGKILL of the plant");
+    assert!(!status.success());
+    assert_eq!(status.code(), Some(1));
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(launcher.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    assert!(
+        stderr.contains("service plant was killed by signal 9"),
+        "{stderr}"
+    );
+    // Generous bound against a loaded machine; the launcher checks every 50 ms and gives the
+    // others 300 ms to stop (the measured figure is printed above).
+    assert!(took < Duration::from_secs(2), "took {took:?}");
+    assert!(
+        processes_mentioning(&out_s).is_empty(),
+        "left behind: {:?}",
+        processes_mentioning(&out_s)
+    );
+    // What was recorded stays readable.
+    assert!(out.join("trace.mcap").exists());
+    // The next run right after works.
+    check_against_simulate("paper-reach", "lyapunov");
+}
+
+#[test]
+fn sigterm_stops_everything_cleanly_and_finalises_the_trace() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("terminated");
+    let out_s = out.to_string_lossy().to_string();
+    let mut launcher = spawn_run(&[
+        "run",
+        "--preset",
+        "paper-track",
+        "--clock",
+        "wall",
+        "--out",
+        &out_s,
+    ]);
+    assert_eq!(wait_for_services(&out_s, 5).len(), 5);
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe {
+        libc::kill(launcher.id() as i32, libc::SIGTERM);
+    }
+    let status = wait_with_deadline(&mut launcher, Duration::from_secs(10)).expect("launcher exits");
+    assert!(!status.success());
+    assert!(processes_mentioning(&out_s).is_empty());
+    // The trace was finished (not truncated): `stc report` reads it.
+    let trace = out.join("trace.mcap");
+    let o = output(&["report", &trace.to_string_lossy(), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn invalid_input_exits_2_before_anything_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.toml");
+    let mut text = String::from_utf8(output(&["presets", "--show", "paper-reach"]).stdout).unwrap();
+    text = text.replace("k_v1 = 0.1", "k_v1 = -0.1");
+    std::fs::write(&bad, text).unwrap();
+    let out = dir.path().join("never");
+    let cases: Vec<Vec<String>> = vec![
+        vec!["--scenario".into(), bad.to_string_lossy().into()],
+        vec!["--preset".into(), "no-such-preset".into()],
+        vec!["--trigger".into(), "periodic:0".into()],
+        vec!["--speed".into(), "-3".into()],
+    ];
+    for extra in cases {
+        let mut args = vec!["run".to_string(), "--out".into(), out.to_string_lossy().into()];
+        args.extend(extra.clone());
+        let o = stc().args(&args).output().unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(!out.exists(), "{extra:?}: output folder was created");
+    }
+    // An unwritable output folder.
+    let o = output(&[
+        "run",
+        "--preset",
+        "paper-reach",
+        "--out",
+        "/proc/stc-cannot-write-here",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    // An output folder that already holds a run is never overwritten.
+    let done = dir.path().join("done");
+    json(&output(&[
+        "run",
+        "--preset",
+        "paper-reach",
+        "--out",
+        &done.to_string_lossy(),
+        "--json",
+    ]));
+    let before = std::fs::read(done.join("trace.mcap")).unwrap();
+    let o = output(&["run", "--preset", "paper-reach", "--out", &done.to_string_lossy()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(std::fs::read(done.join("trace.mcap")).unwrap(), before);
+}
+
+#[test]
+fn a_wall_clock_run_at_speed_20_reports_its_lateness() {
+    let dir = tempfile::tempdir().unwrap();
+    let out: PathBuf = dir.path().join("wall");
+    let run = json(&output(&[
+        "run",
+        "--preset",
+        "paper-experiment",
+        "--clock",
+        "wall",
+        "--speed",
+        "20",
+        "--out",
+        &out.to_string_lossy(),
+        "--json",
+    ]));
+    assert_eq!(run["clock"], "wall");
+    let lateness = &run["lateness"];
+    let updates = run["updates"].as_u64().unwrap();
+    assert_eq!(lateness["updates"].as_u64().unwrap(), updates - 1);
+    let (p50, p99, max) = (
+        lateness["p50_s"].as_f64().unwrap(),
+        lateness["p99_s"].as_f64().unwrap(),
+        lateness["max_s"].as_f64().unwrap(),
+    );
+    assert!(0.0 <= p50 && p50 <= p99 && p99 <= max, "{lateness}");
+    assert_eq!(run["unaccounted_publishes"].as_u64().unwrap(), 0);
+    assert!(run["phases"]["tracking"]["updates"].as_u64().unwrap() > 0);
+    let report = json(&output(&[
+        "report",
+        &out.join("trace.mcap").to_string_lossy(),
+        "--json",
+    ]));
+    assert_eq!(report, run);
+}
+
+#[test]
+fn two_runs_at_the_same_time_do_not_interfere() {
+    let dir = tempfile::tempdir().unwrap();
+    let outs: Vec<String> = (0..2)
+        .map(|i| dir.path().join(format!("c{i}")).to_string_lossy().into_owned())
+        .collect();
+    let children: Vec<Child> = outs
+        .iter()
+        .map(|o| {
+            spawn_run(&[
+                "run",
+                "--preset",
+                "paper-track",
+                "--trigger",
+                "periodic:0.01",
+                "--out",
+                o,
+                "--json",
+            ])
+        })
+        .collect();
+    let sim = json(&output(&[
+        "simulate",
+        "--preset",
+        "paper-track",
+        "--trigger",
+        "periodic:0.01",
+        "--json",
+    ]));
+    for child in children {
+        let o = child.wait_with_output().unwrap();
+        let run = json(&o);
+        assert_eq!(run["updates"], sim["updates"]);
+        assert_eq!(run["d_rms_m"], sim["d_rms_m"]);
+    }
+}
