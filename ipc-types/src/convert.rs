@@ -17,7 +17,11 @@ pub fn plan_to_wire(plan: &Plan, version: u64, t_ns: i64) -> (PlanHeader, Vec<Pl
     let segments: Vec<PlanSegmentWire> = plan
         .segments()
         .iter()
-        .map(|s| PlanSegmentWire { duration_ns: s.duration, v: s.velocity.v, w: s.velocity.w })
+        .map(|s| PlanSegmentWire {
+            duration_ns: s.duration,
+            v: s.velocity.v,
+            w: s.velocity.w,
+        })
         .collect();
     let header = PlanHeader {
         header: Header::at(t_ns),
@@ -55,7 +59,10 @@ pub fn plan_from_wire(header: &PlanHeader, segments: &[PlanSegmentWire]) -> Resu
         return Err(PlanWireError::NotFinite);
     }
     if header.segment_count as usize != segments.len() {
-        return Err(PlanWireError::CountMismatch { announced: header.segment_count, carried: segments.len() });
+        return Err(PlanWireError::CountMismatch {
+            announced: header.segment_count,
+            carried: segments.len(),
+        });
     }
     let mut out = Vec::with_capacity(segments.len());
     for (i, s) in segments.iter().enumerate() {
@@ -65,9 +72,15 @@ pub fn plan_from_wire(header: &PlanHeader, segments: &[PlanSegmentWire]) -> Resu
         if s.duration_ns <= 0 {
             return Err(PlanWireError::BadDuration(i));
         }
-        out.push(Segment { duration: s.duration_ns, velocity: Velocity::new(s.v, s.w) });
+        out.push(Segment {
+            duration: s.duration_ns,
+            velocity: Velocity::new(s.v, s.w),
+        });
     }
-    Ok(Plan::new(Pose::new(header.start_x, header.start_y, header.start_theta), out))
+    Ok(Plan::new(
+        Pose::new(header.start_x, header.start_y, header.start_theta),
+        out,
+    ))
 }
 
 impl Measurement {
@@ -90,7 +103,10 @@ impl ControlOutput {
 
     /// The phase context the scheduler predicts in, if the phase code is valid.
     pub fn context(&self) -> Option<PhaseContext> {
-        Some(PhaseContext { phase: self.phase()?, reference_epoch: self.reference_epoch_ns })
+        Some(PhaseContext {
+            phase: self.phase()?,
+            reference_epoch: self.reference_epoch_ns,
+        })
     }
 
     /// The switch time, if the supervisor has switched.
@@ -101,13 +117,21 @@ impl ControlOutput {
 
 impl From<&PoseSample> for PoseSampleWire {
     fn from(s: &PoseSample) -> Self {
-        PoseSampleWire { t_ns: s.t, x: s.pose.x, y: s.pose.y, theta: s.pose.theta }
+        PoseSampleWire {
+            t_ns: s.t,
+            x: s.pose.x,
+            y: s.pose.y,
+            theta: s.pose.theta,
+        }
     }
 }
 
 impl From<&PoseSampleWire> for PoseSample {
     fn from(s: &PoseSampleWire) -> Self {
-        PoseSample { t: s.t_ns, pose: Pose::new(s.x, s.y, s.theta) }
+        PoseSample {
+            t: s.t_ns,
+            pose: Pose::new(s.x, s.y, s.theta),
+        }
     }
 }
 

@@ -31,6 +31,9 @@ pub type PlanTopic = SliceTopic<PlanHeader>;
 /// Ground-truth message: user header and slice element.
 pub type GroundTruthTopic = SliceTopic<GroundTruthHeader>;
 
+// Every topic has a slot in the per-topic count arrays of `Status`.
+const _: () = assert!(TopicId::COUNT <= COUNT_SLOTS);
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -41,7 +44,6 @@ mod tests {
             assert_eq!(t.index(), i);
             assert_eq!(TopicId::from_index(i), Some(*t));
         }
-        assert!(TopicId::COUNT <= COUNT_SLOTS);
         assert_eq!(TopicId::from_index(TopicId::COUNT), None);
     }
 

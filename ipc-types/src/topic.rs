@@ -17,8 +17,8 @@ use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
 use crate::messages::{
-    Command, ControlOutput, FixedMessage, GroundTruthHeader, Measurement, PlanHeader,
-    PredictionMsg, RunControl, SliceHeader, Status, Wake,
+    Command, ControlOutput, FixedMessage, GroundTruthHeader, Measurement, PlanHeader, PredictionMsg,
+    RunControl, SliceHeader, Status, Wake,
 };
 
 /// The iceoryx2 service variant used by every process: inter-process, single-threaded ports.
@@ -119,7 +119,11 @@ impl TopicId {
                 initial_max_slice_len: 64,
                 ..base
             },
-            TopicId::Status => TopicQos { history: 1, max_publishers: 8, ..base },
+            TopicId::Status => TopicQos {
+                history: 1,
+                max_publishers: 8,
+                ..base
+            },
             // Up to ~100 000 samples (32 B each) per message: the data segment holds
             // max_subscribers * (buffer + borrowed) + history + loaned chunks of the largest
             // size seen, so keep those counts small. The blocking back-pressure still
@@ -139,6 +143,27 @@ impl fmt::Display for TopicId {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
     }
+}
+
+/// Event ids used on every topic's event service.
+///
+/// Besides [`DATA`](event_ids::DATA) (sent by the publisher after each sample), iceoryx2 emits
+/// the other three by itself when a publisher's notifier appears, goes away, or is found dead
+/// during a dead-node cleanup. They wake a subscriber's reactor, whose drain then connects the
+/// subscriber to a new publisher (iceoryx2 connects a subscriber to publishers that appeared
+/// after it only on `receive` / `update_connections`; until then a publisher's blocking
+/// back-pressure does not hold and a full buffer drops samples).
+pub mod event_ids {
+    /// A new sample was sent.
+    pub const DATA: usize = 0;
+    /// A publisher (its notifier) was created.
+    pub const PUBLISHER_CREATED: usize = 1;
+    /// A publisher (its notifier) was dropped.
+    pub const PUBLISHER_DROPPED: usize = 2;
+    /// A publisher's node was found dead and cleaned up.
+    pub const PUBLISHER_DEAD: usize = 3;
+    /// Largest event id in use.
+    pub const MAX: usize = 3;
 }
 
 /// Quality-of-service settings of one topic (see [`TopicId::qos`]).
@@ -269,6 +294,10 @@ fn open_event(
         .max_notifiers(qos.max_publishers)
         .max_listeners(qos.max_subscribers)
         .max_nodes(qos.max_nodes)
+        .event_id_max_value(event_ids::MAX)
+        .notifier_created_event(EventId::new(event_ids::PUBLISHER_CREATED))
+        .notifier_dropped_event(EventId::new(event_ids::PUBLISHER_DROPPED))
+        .notifier_dead_event(EventId::new(event_ids::PUBLISHER_DEAD))
         .open_or_create()
         .map_err(|e| ipc_error(topic, name_str, "open event service", e))
 }
@@ -278,8 +307,8 @@ fn service_name(topic: TopicId, ns: &Namespace) -> Result<(ServiceName, String),
     if let Err(e) = ns.validate() {
         return Err(ipc_error(topic, &name_str, "validate name space", e));
     }
-    let name = ServiceName::new(&name_str)
-        .map_err(|e| ipc_error(topic, &name_str, "make service name", e))?;
+    let name =
+        ServiceName::new(&name_str).map_err(|e| ipc_error(topic, &name_str, "make service name", e))?;
     Ok((name, name_str))
 }
 
@@ -352,6 +381,7 @@ impl<T: FixedMessage> Topic<T> {
     pub fn notifier(&self) -> Result<Notifier<Svc>, IpcError> {
         self.event
             .notifier_builder()
+            .default_event_id(EventId::new(event_ids::DATA))
             .create()
             .map_err(|e| ipc_error(T::TOPIC, &self.name, "create notifier", e))
     }
@@ -462,6 +492,7 @@ impl<H: SliceHeader> SliceTopic<H> {
     pub fn notifier(&self) -> Result<Notifier<Svc>, IpcError> {
         self.event
             .notifier_builder()
+            .default_event_id(EventId::new(event_ids::DATA))
             .create()
             .map_err(|e| ipc_error(H::TOPIC, &self.name, "create notifier", e))
     }
@@ -516,18 +547,12 @@ pub fn open_wake(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<Wake>, IpcErr
 }
 
 /// Opens the [`ControlOutput`] topic (controller → scheduler).
-pub fn open_control_output(
-    node: &Node<Svc>,
-    ns: &Namespace,
-) -> Result<Topic<ControlOutput>, IpcError> {
+pub fn open_control_output(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<ControlOutput>, IpcError> {
     Topic::open(node, ns)
 }
 
 /// Opens the [`PredictionMsg`] topic (scheduler → monitor).
-pub fn open_prediction(
-    node: &Node<Svc>,
-    ns: &Namespace,
-) -> Result<Topic<PredictionMsg>, IpcError> {
+pub fn open_prediction(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<PredictionMsg>, IpcError> {
     Topic::open(node, ns)
 }
 

@@ -38,6 +38,10 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Reproduce the paper's Table 1, 2 or 3 (or sweep the error rule's threshold).
+    Montecarlo(crate::experiments_cli::MontecarloArgs),
+    /// Draw the paper's figures of one run as PNG and SVG.
+    Plot(crate::experiments_cli::PlotArgs),
     /// Run one service of the system (started by `stc run`; rarely run by hand).
     #[command(hide = true)]
     Service(crate::services_cli::ServiceCommand),
@@ -66,14 +70,13 @@ pub fn run(cli: Cli) -> Result<(), CommandError> {
             Ok(())
         }
         Command::Run(args) => {
-            let summary = crate::run::run(&args)?;
+            let (summary, out) = crate::run::run(&args)?;
             if args.json {
                 println!(
                     "{}",
                     serde_json::to_string_pretty(&summary).map_err(anyhow::Error::from)?
                 );
             } else {
-                let out = args.out.clone().unwrap_or_default();
                 print!("{}", crate::run::format_summary(&summary, &out));
             }
             Ok(())
@@ -100,6 +103,8 @@ pub fn run(cli: Cli) -> Result<(), CommandError> {
             Ok(())
         }
         Command::Service(cmd) => crate::services_cli::run(cmd),
+        Command::Montecarlo(args) => crate::experiments_cli::run_montecarlo(&args),
+        Command::Plot(args) => crate::experiments_cli::run_plot(&args),
         Command::Presets { show: Some(name) } => {
             print!("{}", preset(&name)?.to_toml());
             Ok(())

@@ -48,6 +48,10 @@ pub struct MontecarloArgs {
     /// Override the largest start distance of the table's initial poses (m; Tables 1, 2).
     #[arg(long, value_name = "METRES")]
     pub start_radius: Option<f64>,
+    /// Run every case through the five-process system (`stc run`, sim clock) instead of the
+    /// in-process simulator; the table must come out identical.
+    #[arg(long)]
+    pub via_ipc: bool,
 }
 
 /// Image formats of `stc plot`.
@@ -167,6 +171,13 @@ fn validate(args: &MontecarloArgs) -> Result<Plan, CommandError> {
 
 /// `stc montecarlo` with the in-process simulator.
 pub fn run_montecarlo(args: &MontecarloArgs) -> Result<(), CommandError> {
+    if args.via_ipc {
+        let root = std::env::temp_dir().join(format!("stc-montecarlo-{}", std::process::id()));
+        let runner = crate::via_ipc::IpcRunner::new(root.clone())?;
+        let result = run_montecarlo_with(args, &|spec: &stc_core::RunSpec| runner.run(spec));
+        let _ = std::fs::remove_dir_all(&root);
+        return result;
+    }
     run_montecarlo_with(args, &stc_experiments::in_process)
 }
 
@@ -370,7 +381,7 @@ mod tests {
         ];
         run_montecarlo(&montecarlo(&line)).unwrap();
         let csv = std::fs::read_to_string(csv).unwrap();
-        assert!(csv.starts_with("table,strategy,trigger,metric,ours,paper\n"));
+        assert!(csv.starts_with("table,strategy,trigger,metric,ours,paper_column,paper\n"));
         assert_eq!(csv.lines().count(), 1 + 7 * 7);
         let md = std::fs::read_to_string(md).unwrap();
         assert!(md.contains("| Updates |") && md.contains("Our proposal STC (9)"));

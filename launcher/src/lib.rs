@@ -6,10 +6,12 @@
 //! tables and figures.
 
 pub mod cli;
+pub mod experiments_cli;
 pub mod input;
 pub mod run;
 pub mod services_cli;
 pub mod supervise;
+pub mod via_ipc;
 
 pub use stc_core;
 

@@ -82,14 +82,14 @@ fn run_stamp() -> String {
 }
 
 /// Runs `stc run`.
-pub fn run(args: &RunArgs) -> Result<SystemSummary, CommandError> {
+pub fn run(args: &RunArgs) -> Result<(SystemSummary, PathBuf), CommandError> {
     let (scenario, out) = prepare(args)?;
     let scenario_file = out.join("scenario.toml");
     std::fs::write(&scenario_file, scenario.to_toml())
         .map_err(|e| CommandError::Input(format!("cannot write {}: {e}", scenario_file.display())))?;
     let run_id = format!("r{}", run_stamp().replace('-', "_"));
     let summary = supervise(args, &run_id, &scenario_file, &out)?;
-    Ok(summary)
+    Ok((summary, out))
 }
 
 fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> Result<SystemSummary> {

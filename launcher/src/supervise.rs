@@ -106,6 +106,8 @@ impl ProcessGroup {
         let alive = Arc::clone(&self.alive);
         let service = name.to_string();
         std::thread::spawn(move || {
+            // SIGINT/SIGTERM must reach the launcher's main thread, which waits in the reactor.
+            block_termination_signals();
             let mut child = child;
             let exit = match child.wait() {
                 Ok(status) => Exit::from_status(&service, status),
@@ -185,5 +187,17 @@ impl Drop for ProcessGroup {
         if self.running() > 0 {
             self.signal_all(libc::SIGKILL);
         }
+    }
+}
+
+/// Blocks SIGINT and SIGTERM in the calling thread.
+fn block_termination_signals() {
+    // SAFETY: plain libc signal-set manipulation on a local set, for this thread only.
+    unsafe {
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        libc::sigaddset(&mut set, libc::SIGINT);
+        libc::sigaddset(&mut set, libc::SIGTERM);
+        libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut());
     }
 }

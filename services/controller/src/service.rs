@@ -24,6 +24,7 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     ] {
         a?;
     }
+    ctx.connect(&[&wakes, &plans, &ctx.control])?;
     ctx.announce(ServiceState::Ready)?;
 
     let mut logic = ControllerLogic::new(&ctx.spec);

@@ -600,13 +600,14 @@ pub fn preset(name: &str) -> Result<Scenario, ScenarioError> {
         )),
         "paper-experiment" => Ok(base(
             "paper-experiment",
-            "Section 6: start 25 m from the path, approach, switch to tracking at 1 m, then an eight of two 2 m loops at 0.3 m/s; 72 s; Table 3 and Fig. 9-11",
+            "Section 6: start 25 m from the path facing its start, approach, switch to tracking at 1 m, then an eight of two 2 m loops at 0.4 m/s (62.8 s); 72 s; Table 3 and Fig. 9-11",
             72.0,
-            Pose::new(-20.0, -15.0, PI / 2.0),
+            // Facing the path's start, as a robot leaving LAB1 towards the corridor would.
+            Pose::new(-20.0, -15.0, 15.0f64.atan2(20.0)),
             ReferenceConfig::Eight {
                 start: Pose::new(0.0, 0.0, 0.0),
                 radius: 2.0,
-                speed: 0.3,
+                speed: 0.4,
                 laps: 1,
                 arcs_per_loop: 4,
             },

@@ -69,6 +69,16 @@ fn experiment_paper(p: &PaperExperimentRow) -> [String; 7] {
     ]
 }
 
+/// What the paper's column beside ours is, when it is not the same strategy (the paper's
+/// error-rule thresholds differ from ours): e.g. `paper's: eV0 = 0.005`.
+fn paper_column_note(ours: &str, paper: Option<&PaperExperimentRow>) -> String {
+    match paper {
+        Some(p) if p.label != ours => format!("paper's: {}", p.label.replace("STC (12) ", "")),
+        Some(_) => "paper's: same".to_string(),
+        None => String::new(),
+    }
+}
+
 /// The paper's two halves of Table 3: the periodic columns, then the STC (12) columns, each
 /// followed by STC (9) (the paper prints it in both).
 fn experiment_halves(n: usize) -> [Vec<usize>; 2] {
@@ -144,6 +154,11 @@ fn experiment_text(t: &ExperimentTable) -> String {
             let _ = write!(s, " | {:^21}", t.rows[k].strategy.label);
         }
         let _ = write!(s, "\n{:<24}", "");
+        for &k in &half {
+            let note = paper_column_note(&t.rows[k].strategy.label, paper.and_then(|p| p.get(k)));
+            let _ = write!(s, " | {note:^21}");
+        }
+        let _ = write!(s, "\n{:<24}", "");
         for _ in &half {
             let _ = write!(s, " | {:>10} {:>10}", "ours", "PAPER");
         }
@@ -215,7 +230,9 @@ pub fn to_markdown(result: &TableResult) -> String {
             for half in experiment_halves(t.rows.len()) {
                 let _ = write!(s, "| |");
                 for &k in &half {
-                    let _ = write!(s, " {} |", t.rows[k].strategy.label);
+                    let label = &t.rows[k].strategy.label;
+                    let note = paper_column_note(label, paper.and_then(|p| p.get(k)));
+                    let _ = write!(s, " {label}<br>({note}) |");
                 }
                 let _ = write!(s, "\n|---|");
                 for _ in &half {
@@ -276,7 +293,7 @@ pub fn to_csv(result: &TableResult) -> String {
             }
         }
         TableResult::Experiment(t) => {
-            s.push_str("table,strategy,trigger,metric,ours,paper\n");
+            s.push_str("table,strategy,trigger,metric,ours,paper_column,paper\n");
             let paper = TableId::Experiment.paper_experiment();
             for (k, r) in t.rows.iter().enumerate() {
                 let ours = [
@@ -299,14 +316,16 @@ pub fn to_csv(result: &TableResult) -> String {
                         p.tracking_d_rms_m,
                     ]
                 });
+                let column = paper.and_then(|p| p.get(k)).map(|p| p.label).unwrap_or_default();
                 for (m, metric) in EXPERIMENT_METRICS.iter().enumerate() {
                     let _ = writeln!(
                         s,
-                        "3,{},{},{},{},{}",
+                        "3,{},{},{},{},{},{}",
                         csv_field(&r.strategy.label),
                         csv_field(&r.strategy.trigger),
                         csv_field(metric),
                         csv_opt(ours[m]),
+                        csv_field(column),
                         csv_opt(theirs.map(|p| p[m])),
                     );
                 }

@@ -7,6 +7,8 @@
 //! Every table builder takes the runner of one scenario as a parameter
 //! ([`montecarlo::in_process`] by default), so another runner (e.g. over IPC) can be used.
 
+#![warn(missing_docs)]
+
 pub mod claims;
 pub mod format;
 pub mod montecarlo;

@@ -684,17 +684,28 @@ pub fn draw_velocities<DB: DrawingBackend>(
             (
                 format!("{name} measured (pose differences)"),
                 meas,
-                UPDATES.mix(0.8).stroke_width(1),
+                UPDATES.stroke_width(2),
             ),
         ];
         let mut all = Vec::new();
-        for (label, pts, style) in series {
+        for (i, (label, pts, style)) in series.into_iter().enumerate() {
             all.extend(thin(&pts, 300));
-            chart
-                .draw_series(LineSeries::new(thin(&pts, LINE_POINTS), style))
-                .map_err(err)?
-                .label(label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+            if i < 2 {
+                chart
+                    .draw_series(LineSeries::new(thin(&pts, LINE_POINTS), style))
+                    .map_err(err)?
+                    .label(label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+            } else {
+                // Dashed, so that the commanded line stays visible where they coincide.
+                chart
+                    .draw_series(DashedLineSeries::new(thin(&pts, LINE_POINTS), 7, 7, style))
+                    .map_err(err)?
+                    .label(label)
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 8, y), (x + 16, y), (x + 24, y)], style)
+                    });
+            }
         }
         let corner = quiet_corner(&all, (0.0, data.duration_s), (lo, hi), false);
         legend(&mut chart, corner)?;

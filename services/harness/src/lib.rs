@@ -11,7 +11,7 @@ use iceoryx2::prelude::Node;
 use ipc_types::messages::{Header, RunCommand, RunControl, ServiceId, ServiceState, Status};
 use ipc_types::topic::{Namespace, Svc};
 use stc_core::{RunSpec, Scenario};
-use stc_runtime::{create_node, Counters, TopicPublisher, TopicSubscriber};
+use stc_runtime::{create_node, Connectable, Counters, TopicPublisher, TopicSubscriber};
 use std::path::PathBuf;
 
 pub use stc_runtime;
@@ -109,6 +109,27 @@ impl ServiceContext {
             status,
             control,
         })
+    }
+
+    /// Waits until every one of `subscribers` sees a publisher and connects to it, so that
+    /// blocking back-pressure holds from the first message (iceoryx2 connects a subscriber to
+    /// a publisher created after it only on its next receive). Start-up only: iceoryx2 has no
+    /// event for a new peer, so this re-checks every millisecond, for at most 10 s.
+    pub fn connect(&self, subscribers: &[&dyn Connectable]) -> Result<()> {
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        for port in subscribers {
+            while port.peer_count() == 0 {
+                if stc_runtime::termination_requested() || std::time::Instant::now() > deadline {
+                    bail!(
+                        "no publisher appeared on topic {} during start-up",
+                        port.topic_id()
+                    );
+                }
+                let _ = self.node.wait(std::time::Duration::from_millis(1));
+            }
+            port.update_connections()?;
+        }
+        Ok(())
     }
 
     /// Tells the launcher (and the monitor) this service's state and its counts so far.

@@ -70,6 +70,16 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     let mut logic = MonitorLogic::new(&spec.name, &trigger, spec.trigger.horizon);
     let horizon_s = stc_core::time::to_seconds(spec.trigger.horizon);
     let clock = ctx.args.clock.name();
+    ctx.connect(&[
+        &uplink,
+        &downlink,
+        &outputs,
+        &predictions,
+        &plans,
+        &truth,
+        &statuses,
+        &ctx.control,
+    ])?;
     ctx.announce(ServiceState::Ready)?;
 
     let mut claims = PublisherCounts::default();

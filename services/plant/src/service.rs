@@ -20,6 +20,7 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     let mut reactor = Reactor::new()?;
     reactor.attach(&commands)?;
     reactor.attach(&ctx.control)?;
+    ctx.connect(&[&commands, &ctx.control])?;
     ctx.announce(ServiceState::Ready)?;
     if ctx.args.clock == ClockMode::Wall {
         return run_wall(ctx, reactor, commands, uplink, ground_truth);

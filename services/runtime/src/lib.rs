@@ -54,17 +54,15 @@ use anyhow::{bail, Result};
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::prelude::*;
 pub use ipc_types;
-use ipc_types::{
-    FixedMessage, Header, Namespace, ServiceId, ServiceState, SliceHeader, Status, Svc,
-};
+use ipc_types::{FixedMessage, Header, Namespace, ServiceId, ServiceState, SliceHeader, Status, Svc};
 
 pub use node::{
     cleanup_dead_nodes, create_node, iceoryx_config, iceoryx_level_for_filter, init_logging,
     set_iceoryx_log_level, CleanupReport, DEFAULT_ICEORYX_LOG_LEVEL, DEFAULT_LOG_FILTER,
 };
 pub use ports::{
-    Attachable, Connectable, Counters, SlicePublisher, SliceSample, SliceSubscriber,
-    TopicPublisher, TopicSubscriber,
+    Attachable, Connectable, Counters, PublisherPort, SlicePublisher, SliceSample, SliceSubscriber,
+    SubscriberPort, TopicPublisher, TopicSubscriber,
 };
 pub use reactor::{AttachmentKey, Reactor, ReadySet, Wake};
 
@@ -97,11 +95,9 @@ pub type PlanPublisher = SlicePublisher<ipc_types::PlanHeader, ipc_types::PlanSe
 /// Subscriber of the plan topic.
 pub type PlanSubscriber = SliceSubscriber<ipc_types::PlanHeader, ipc_types::PlanSegmentWire>;
 /// Publisher of the ground-truth topic.
-pub type GroundTruthPublisher =
-    SlicePublisher<ipc_types::GroundTruthHeader, ipc_types::PoseSampleWire>;
+pub type GroundTruthPublisher = SlicePublisher<ipc_types::GroundTruthHeader, ipc_types::PoseSampleWire>;
 /// Subscriber of the ground-truth topic.
-pub type GroundTruthSubscriber =
-    SliceSubscriber<ipc_types::GroundTruthHeader, ipc_types::PoseSampleWire>;
+pub type GroundTruthSubscriber = SliceSubscriber<ipc_types::GroundTruthHeader, ipc_types::PoseSampleWire>;
 
 /// One process's iceoryx2 node in one name space, and the factory of its ports.
 #[derive(Debug)]
@@ -182,10 +178,10 @@ impl Runtime {
         }
     }
 
-    /// Interval at which [`wait_for_subscribers`](Self::wait_for_subscribers) re-checks.
+    /// Interval at which the connection waits re-check.
     pub const CONNECT_POLL: Duration = Duration::from_millis(1);
 
-    /// Waits until `publisher` has at least `n` peers (subscribers with their listeners), then
+    /// Waits until `publisher` has at least `n` subscribers (each with its listener), then
     /// connects to them (iceoryx2 connects a publisher to later subscribers only on send or
     /// `update_connections`, and delivers history then). Returns `Ok(false)` on timeout and
     /// `Err(Terminated)` on SIGINT/SIGTERM.
@@ -195,17 +191,36 @@ impl Runtime {
     /// it is meant for before a run, never inside the event loop (which is event-driven).
     pub fn wait_for_subscribers(
         &self,
-        publisher: &impl Connectable,
+        publisher: &impl PublisherPort,
         n: usize,
         timeout: Duration,
     ) -> Result<bool> {
+        self.wait_for_peers(publisher, n, timeout)
+    }
+
+    /// Waits until `subscriber` sees at least `n` publishers, then connects to them. Needed
+    /// for lossless back-pressure: until the subscriber has connected to a publisher that
+    /// appeared after it, that publisher drops samples once the buffer is full instead of
+    /// blocking. (A subscriber attached to a [`Reactor`] is also woken when a publisher
+    /// appears, and its next drain connects; this wait makes it certain before a run.)
+    /// Returns `Ok(false)` on timeout and `Err(Terminated)` on SIGINT/SIGTERM.
+    pub fn wait_for_publishers(
+        &self,
+        subscriber: &impl SubscriberPort,
+        n: usize,
+        timeout: Duration,
+    ) -> Result<bool> {
+        self.wait_for_peers(subscriber, n, timeout)
+    }
+
+    fn wait_for_peers(&self, port: &impl Connectable, n: usize, timeout: Duration) -> Result<bool> {
         let deadline = Instant::now() + timeout;
         loop {
             if termination_requested() {
                 bail!(Terminated);
             }
-            if publisher.peer_count() >= n {
-                publisher.update_connections()?;
+            if port.peer_count() >= n {
+                port.update_connections()?;
                 return Ok(true);
             }
             if Instant::now() >= deadline {

@@ -1,7 +1,5 @@
 //! Node creation: configuration built in code, log levels, and dead-node cleanup.
 
-use std::time::Duration;
-
 use anyhow::{Context, Result};
 use iceoryx2::node::{NodeCleanupFailure, NodeView};
 use iceoryx2::prelude::*;
@@ -18,8 +16,19 @@ pub fn iceoryx_config() -> Config {
     config.global.node.cleanup_dead_nodes_on_creation = true;
     config.global.node.cleanup_dead_nodes_on_destruction = true;
     config.global.service.cleanup_dead_nodes_on_open = true;
-    config.global.creation_timeout = Duration::from_millis(500);
     config
+}
+
+/// iceoryx2 falls back to its *global* config (looked up in files, with a "No config file was
+/// loaded" warning) when it cleans up a dead node whose details are gone. Initialise that
+/// global config once, with iceoryx2's logging silenced, so that the warning never appears.
+fn init_global_config_quietly() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        set_log_level(LogLevel::Fatal);
+        let _ = Config::global_config();
+        set_iceoryx_log_level();
+    });
 }
 
 /// iceoryx2's default log level when `RUST_LOG` says nothing that applies to it.
@@ -58,8 +67,8 @@ pub fn iceoryx_level_for_filter(filter: Option<&str>) -> LogLevel {
             }
             Some((target, level)) => {
                 let target = target.split('[').next().unwrap_or("").trim();
-                let applies = !target.is_empty()
-                    && ("iceoryx2".starts_with(target) || target.starts_with("iceoryx2"));
+                let applies =
+                    !target.is_empty() && ("iceoryx2".starts_with(target) || target.starts_with("iceoryx2"));
                 if applies {
                     if let Some(level) = parse_level(level) {
                         specific = Some(level);
@@ -112,6 +121,7 @@ pub struct CleanupReport {
 /// ones through iceoryx2 (`DeadNodeView::try_remove_stale_resources`). Files under
 /// `/dev/shm` or `/tmp/iceoryx2` are never touched directly.
 pub fn cleanup_dead_nodes(config: &Config) -> Result<CleanupReport> {
+    init_global_config_quietly();
     let mut report = CleanupReport::default();
     Node::<Svc>::list(config, |state| {
         match state {
@@ -129,12 +139,13 @@ pub fn cleanup_dead_nodes(config: &Config) -> Result<CleanupReport> {
                         tracing::info!(node = %name, "removed the stale resources of a dead iceoryx2 node");
                     }
                     Err(NodeCleanupFailure::ResourcesAlreadyCleanedUp)
-                    | Err(NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode) => {
-                        report.skipped += 1
-                    }
+                    | Err(NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode) => report.skipped += 1,
                     Err(e) => {
                         report.failed += 1;
-                        tracing::warn!(node = %name, error = %e, "could not clean up a dead iceoryx2 node");
+                        // e.g. a node killed while it was creating a service: iceoryx2 0.10
+                        // cannot remove it (its directory keeps a tag of a service that never
+                        // existed). Harmless; reported at debug level to keep starts quiet.
+                        tracing::debug!(node = %name, error = %e, "could not clean up a dead iceoryx2 node");
                     }
                 }
             }
@@ -151,6 +162,7 @@ pub fn cleanup_dead_nodes(config: &Config) -> Result<CleanupReport> {
 /// stop on the reactor's [`Wake::Terminate`](crate::Wake::Terminate).
 pub fn create_node(name: &str) -> Result<Node<Svc>> {
     set_iceoryx_log_level();
+    init_global_config_quietly();
     let config = iceoryx_config();
     let report = cleanup_dead_nodes(&config)?;
     if report.dead > 0 {

@@ -13,9 +13,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
-use ipc_types::{
-    FixedMessage, Namespace, SliceHeader, SliceTopic, Svc, Topic, TopicId, COUNT_SLOTS,
-};
+use ipc_types::{FixedMessage, Namespace, SliceHeader, SliceTopic, Svc, Topic, TopicId, COUNT_SLOTS};
 
 /// Per-topic publish and receive counts of one process, shared by all ports created from the
 /// same [`Runtime`](crate::Runtime); they fill [`Status::published`](ipc_types::Status) and
@@ -66,18 +64,30 @@ impl Counters {
     }
 }
 
-/// A publisher whose peers can be counted and connected: see
-/// [`Runtime::wait_for_subscribers`](crate::Runtime::wait_for_subscribers).
+/// A port whose peers can be counted and connected: see
+/// [`Runtime::wait_for_subscribers`](crate::Runtime::wait_for_subscribers) and
+/// [`Runtime::wait_for_publishers`](crate::Runtime::wait_for_publishers).
+///
+/// iceoryx2 connects a port to peers that appeared after it only on request (a publisher on
+/// `send`, a subscriber on `receive`, either on `update_connections`). A publisher's blocking
+/// back-pressure holds only once *both* ends have connected: before the subscriber has, a full
+/// buffer silently drops samples.
 pub trait Connectable {
     /// The topic.
     fn topic_id(&self) -> TopicId;
-    /// Subscribers registered with the topic that also have a listener, i.e.
-    /// `min(subscribers, listeners)`.
+    /// For a publisher: subscribers that also have their listener, i.e.
+    /// `min(subscribers, listeners)`. For a subscriber: publishers.
     fn peer_count(&self) -> usize;
-    /// Connects the publisher to subscribers that appeared after it (iceoryx2 does this only
-    /// on send or on request), delivering history if the topic keeps one.
+    /// Connects the port to peers that appeared after it (a publisher also delivers history
+    /// to new subscribers if the topic keeps one).
     fn update_connections(&self) -> Result<()>;
 }
+
+/// Marks the publishing ports ([`TopicPublisher`], [`SlicePublisher`]).
+pub trait PublisherPort: Connectable {}
+
+/// Marks the subscribing ports ([`TopicSubscriber`], [`SliceSubscriber`]).
+pub trait SubscriberPort: Connectable {}
 
 /// Something a [`Reactor`](crate::Reactor) can wait on: a subscriber's listener.
 pub trait Attachable {
@@ -264,6 +274,23 @@ impl<T: FixedMessage> TopicSubscriber<T> {
     }
 }
 
+impl<T: FixedMessage> Connectable for TopicSubscriber<T> {
+    fn topic_id(&self) -> TopicId {
+        T::TOPIC
+    }
+    fn peer_count(&self) -> usize {
+        self.topic.number_of_publishers()
+    }
+    fn update_connections(&self) -> Result<()> {
+        self.subscriber
+            .update_connections()
+            .with_context(|| format!("connecting on {}", self.topic.service_name()))
+    }
+}
+
+impl<T: FixedMessage> SubscriberPort for TopicSubscriber<T> {}
+impl<T: FixedMessage> PublisherPort for TopicPublisher<T> {}
+
 impl<T: FixedMessage> Attachable for TopicSubscriber<T> {
     fn topic_id(&self) -> TopicId {
         T::TOPIC
@@ -275,10 +302,7 @@ impl<T: FixedMessage> Attachable for TopicSubscriber<T> {
 
 /// Publishes slice messages: a user header `H` followed by `[E]` (`E = H::Element`).
 #[derive(Debug)]
-pub struct SlicePublisher<
-    H: SliceHeader<Element = E>,
-    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
-> {
+pub struct SlicePublisher<H: SliceHeader<Element = E>, E: Copy + core::fmt::Debug + ZeroCopySend + 'static> {
     publisher: Publisher<Svc, [E], H>,
     notifier: Notifier<Svc>,
     topic: SliceTopic<H>,
@@ -396,8 +420,7 @@ where
 
 /// Receives slice messages: a user header `H` followed by `[E]` (`E = H::Element`).
 #[derive(Debug)]
-pub struct SliceSubscriber<H: SliceHeader<Element = E>, E: ZeroCopySend + core::fmt::Debug + 'static>
-{
+pub struct SliceSubscriber<H: SliceHeader<Element = E>, E: ZeroCopySend + core::fmt::Debug + 'static> {
     subscriber: Subscriber<Svc, [E], H>,
     listener: Rc<Listener<Svc>>,
     topic: SliceTopic<H>,
@@ -465,6 +488,38 @@ where
     pub fn topic(&self) -> &SliceTopic<H> {
         &self.topic
     }
+}
+
+impl<H, E> Connectable for SliceSubscriber<H, E>
+where
+    H: SliceHeader<Element = E>,
+    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
+{
+    fn topic_id(&self) -> TopicId {
+        H::TOPIC
+    }
+    fn peer_count(&self) -> usize {
+        self.topic.number_of_publishers()
+    }
+    fn update_connections(&self) -> Result<()> {
+        self.subscriber
+            .update_connections()
+            .with_context(|| format!("connecting on {}", self.topic.service_name()))
+    }
+}
+
+impl<H, E> SubscriberPort for SliceSubscriber<H, E>
+where
+    H: SliceHeader<Element = E>,
+    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
+{
+}
+
+impl<H, E> PublisherPort for SlicePublisher<H, E>
+where
+    H: SliceHeader<Element = E>,
+    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
+{
 }
 
 impl<H, E> Attachable for SliceSubscriber<H, E>

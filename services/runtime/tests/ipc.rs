@@ -12,8 +12,8 @@ use anyhow::{bail, Result};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use ipc_types::{
-    Command, GroundTruthHeader, Header, Measurement, Namespace, PlanHeader, PlanSegmentWire,
-    PoseSampleWire, Svc, TopicId,
+    Command, GroundTruthHeader, Header, Measurement, Namespace, PlanHeader, PlanSegmentWire, PoseSampleWire,
+    Svc, TopicId,
 };
 use stc_runtime::{Reactor, Runtime, Wake};
 
@@ -116,11 +116,7 @@ fn ping_pong_measurement_command_through_the_reactor() {
         }
         assert_eq!(commands.seq_gaps(), 0);
         assert_eq!(measurements.published(), N);
-        let status = rt.status(
-            ipc_types::ServiceId::Plant,
-            ipc_types::ServiceState::Done,
-            0,
-        );
+        let status = rt.status(ipc_types::ServiceId::Plant, ipc_types::ServiceState::Done, 0);
         assert_eq!(status.published[TopicId::Measurement.index()], N);
         assert_eq!(status.received[TopicId::Command.index()], N);
         Ok(rtts)
@@ -237,6 +233,8 @@ fn blocking_back_pressure_loses_nothing() {
         let mut s = rt.subscriber::<Measurement>()?;
         let mut reactor = Reactor::new()?;
         reactor.attach(&s)?;
+        // Back-pressure holds only once the subscriber has connected to the publisher.
+        assert!(rt.wait_for_publishers(&s, 1, CONNECT)?);
         // Let the publisher fill the buffer and block.
         thread::sleep(Duration::from_millis(300));
         draining.store(true, Ordering::SeqCst);
@@ -281,10 +279,7 @@ fn deadline_wait_is_not_early_and_close() {
         late.push(lateness);
     }
     // A deadline in the past returns at once.
-    assert_eq!(
-        reactor.wait_until(Instant::now()).unwrap(),
-        Wake::Timeout
-    );
+    assert_eq!(reactor.wait_until(Instant::now()).unwrap(), Wake::Timeout);
     // A plain timeout.
     let t0 = Instant::now();
     assert_eq!(
@@ -348,7 +343,10 @@ fn late_plan_subscriber_gets_the_latest_plan() {
     }
     let mut late = rt.slice_subscriber::<PlanHeader>().unwrap();
     assert!(rt.wait_for_subscribers(&plans, 1, CONNECT).unwrap());
-    let sample = late.try_recv().unwrap().expect("history delivers the latest plan");
+    let sample = late
+        .try_recv()
+        .unwrap()
+        .expect("history delivers the latest plan");
     assert_eq!(sample.header().version, 2);
     assert_eq!(sample.header().header.seq, 2);
     assert_eq!(sample.elements().len(), 2);
@@ -358,14 +356,41 @@ fn late_plan_subscriber_gets_the_latest_plan() {
 }
 
 #[test]
+fn a_new_publisher_wakes_the_subscribers_reactor() {
+    let ns = unique_ns("publisher-appears");
+    let rt = Runtime::new("test-appears-sub", ns.clone()).unwrap();
+    let mut s = rt.subscriber::<Measurement>().unwrap();
+    let mut reactor = Reactor::new().unwrap();
+    let key = reactor.attach(&s).unwrap();
+    let t = thread::spawn(move || {
+        let rt = Runtime::new("test-appears-pub", ns).unwrap();
+        let p = rt.publisher::<Measurement>().unwrap();
+        thread::sleep(Duration::from_millis(200));
+        drop(p);
+    });
+    // Woken by the publisher's creation, before it sends anything.
+    let wake = reactor.wait(Some(STALL)).unwrap();
+    assert!(wake.has(key), "{wake:?}");
+    // The drain finds nothing but connects the subscriber to the new publisher.
+    assert_eq!(s.drain(|_| {}).unwrap(), 0);
+    assert_eq!(
+        stc_runtime::Connectable::peer_count(&s),
+        1,
+        "one publisher registered"
+    );
+    // Woken again when it goes away.
+    let wake = reactor.wait(Some(STALL)).unwrap();
+    assert!(wake.has(key), "{wake:?}");
+    t.join().unwrap();
+}
+
+#[test]
 fn wait_for_subscribers_times_out_without_peers() {
     let ns = unique_ns("no-peers");
     let rt = Runtime::new("test-no-peers", ns).unwrap();
     let p = rt.publisher::<Measurement>().unwrap();
     let t0 = Instant::now();
-    assert!(!rt
-        .wait_for_subscribers(&p, 1, Duration::from_millis(20))
-        .unwrap());
+    assert!(!rt.wait_for_subscribers(&p, 1, Duration::from_millis(20)).unwrap());
     assert!(t0.elapsed() >= Duration::from_millis(20));
 }
 
@@ -394,14 +419,12 @@ fn spawn_child(test: &str, ns: &Namespace) -> std::process::Child {
         .unwrap()
 }
 
-fn read_line_starting(
-    lines: &mut impl Iterator<Item = std::io::Result<String>>,
-    prefix: &str,
-) -> String {
+fn read_line_starting(lines: &mut impl Iterator<Item = std::io::Result<String>>, prefix: &str) -> String {
     for line in lines {
         let line = line.unwrap();
-        if let Some(rest) = line.strip_prefix(prefix) {
-            return rest.trim().to_string();
+        // libtest prints "test <name> ... " without a newline before the child's own output.
+        if let Some(pos) = line.find(prefix) {
+            return line[pos + prefix.len()..].trim().to_string();
         }
     }
     panic!("child ended before printing {prefix:?}");
@@ -421,7 +444,7 @@ fn wait_child(child: &mut std::process::Child, timeout: Duration) -> std::proces
     }
 }
 
-/// Child of `sigterm_stops_a_blocked_reactor`: blocks in `Reactor::wait(None)`.
+/// Child of `sigterm_stops_a_blocked_reactor`: blocks in `Reactor::wait`.
 #[test]
 #[ignore = "run as a child process by sigterm_stops_a_blocked_reactor"]
 fn child_blocks_in_reactor() {
@@ -436,7 +459,8 @@ fn child_blocks_in_reactor() {
     // can direct the signal at the thread that sits in epoll, as in a one-thread service.
     let tid = unsafe { libc::syscall(libc::SYS_gettid) };
     println!("READY {tid}");
-    let wake = reactor.wait(None).unwrap();
+    // Bounded only so that a broken test cannot hang forever; the signal comes at once.
+    let wake = reactor.wait(Some(Duration::from_secs(60))).unwrap();
     println!("WOKE {wake:?}");
     assert_eq!(wake, Wake::Terminate);
     // The signal is remembered.
@@ -476,11 +500,13 @@ fn child_holds_a_publisher() {
     let name = Runtime::node_name("victim", &ns);
     let rt = Runtime::new(&name, ns).unwrap();
     let mut p = rt.publisher::<Measurement>().unwrap();
-    p.publish(Measurement::default()).unwrap();
-    println!("READY");
     let s = rt.subscriber::<Command>().unwrap();
     let mut reactor = Reactor::new().unwrap();
     reactor.attach(&s).unwrap();
+    p.publish(Measurement::default()).unwrap();
+    // Only now: a node killed while it creates a service leaves residue that iceoryx2 0.10
+    // cannot clean up.
+    println!("READY");
     let _ = reactor.wait(Some(Duration::from_secs(30)));
 }
 
@@ -514,8 +540,8 @@ fn dead_node_is_cleaned_up_after_sigkill() {
     };
     // Dead (or already cleaned up by a node created meanwhile in a parallel test).
     assert_ne!(find_victim(), Some(false), "victim still alive");
+    // `failed` may count residue of other, older crashes; the victim must be gone.
     let report = stc_runtime::cleanup_dead_nodes(&config).unwrap();
-    assert_eq!(report.failed, 0, "{report:?}");
     assert_eq!(find_victim(), None, "victim's resources remain: {report:?}");
 
     // The victim's topic can be reopened and used.
@@ -526,4 +552,3 @@ fn dead_node_is_cleaned_up_after_sigkill() {
     p.publish(Measurement::default()).unwrap();
     assert_eq!(s.try_recv().unwrap().unwrap().header.seq, 1);
 }
-

@@ -29,6 +29,7 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     ] {
         a?;
     }
+    ctx.connect(&[&uplink, &outputs, &plans, &ctx.control])?;
     ctx.announce(ServiceState::Ready)?;
 
     let mut logic = SchedulerLogic::new(ctx.spec.clone());

@@ -13,6 +13,7 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         SlicePublisher::<PlanHeader, PlanSegmentWire>::open(&ctx.node, &ctx.ns, ctx.counters.clone())?;
     let mut reactor = Reactor::new()?;
     reactor.attach(&ctx.control)?;
+    ctx.connect(&[&ctx.control])?;
     ctx.announce(ServiceState::Ready)?;
 
     let logic = TrajectoryLogic::new(ctx.spec.plan.clone());
