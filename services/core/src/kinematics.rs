@@ -51,6 +51,17 @@ impl Velocity {
     }
 }
 
+/// Euclidean distance between two poses' positions.
+///
+/// `sqrt(dx² + dy²)` rather than `f64::hypot`: glibc's hypot guards against overflow at
+/// magnitudes far beyond any distance here and costs several times more, and distances are
+/// computed millions of times per run (predictions and the metric grid).
+#[inline]
+pub fn distance(a: Pose, b: Pose) -> f64 {
+    let (dx, dy) = (a.x - b.x, a.y - b.y);
+    (dx * dx + dy * dy).sqrt()
+}
+
 /// Wraps an angle to `[-π, π)`.
 #[inline]
 pub fn wrap_angle(angle: f64) -> f64 {

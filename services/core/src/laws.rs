@@ -35,7 +35,7 @@ pub struct ErrorCoords {
 pub fn error_coords(robot: Pose, reference: Pose, alpha_zero_radius: f64) -> ErrorCoords {
     let ex = reference.x - robot.x;
     let ey = reference.y - robot.y;
-    let d = ex.hypot(ey);
+    let d = (ex * ex + ey * ey).sqrt();
     let alpha = if d <= alpha_zero_radius || d == 0.0 {
         0.0
     } else {
@@ -105,7 +105,9 @@ fn sin_alpha_over_d(e: ErrorCoords) -> f64 {
 /// `V̇ = −λ d v cos α + α (−w + v sin α / d)`.
 #[inline]
 pub fn approach_lyapunov_rate(g: &ApproachGains, e: ErrorCoords, u: Velocity) -> f64 {
-    -g.lambda * e.d * u.v * e.alpha.cos() + e.alpha * (-u.w + u.v * sin_alpha_over_d(e))
+    let (sin_a, cos_a) = e.alpha.sin_cos();
+    let sin_over_d = if e.alpha == 0.0 { 0.0 } else { sin_a / e.d };
+    -g.lambda * e.d * u.v * cos_a + e.alpha * (-u.w + u.v * sin_over_d)
 }
 
 /// The approach law's closed-loop Lyapunov rate, eq. (24) with the factor λ:

@@ -50,7 +50,7 @@ impl DistanceMetrics {
     pub fn add_interval(&mut self, plan: &Plan, ctx: PhaseContext, samples: &[PoseSample]) {
         for s in samples {
             let r = ctx.reference(plan, s.t).pose;
-            let d = (r.x - s.pose.x).hypot(r.y - s.pose.y);
+            let d = crate::kinematics::distance(r, s.pose);
             self.total.add(d);
             self.last = Some(d);
             match ctx.phase {

@@ -218,7 +218,7 @@ impl Supervisor {
     pub fn decide(&mut self, t: Nanos, measured: Pose, plan: &Plan) -> ControlDecision {
         if self.cfg.mode == Mode::Supervised && self.phase == Phase::Approaching {
             let start = plan.start();
-            let d = (start.x - measured.x).hypot(start.y - measured.y);
+            let d = crate::kinematics::distance(start, measured);
             // One switch per run: once tracking, the supervisor never goes back.
             if d <= self.cfg.switch_distance_m {
                 self.phase = Phase::Tracking;

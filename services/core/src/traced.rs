@@ -164,7 +164,7 @@ impl StepObserver for RunTrace {
                 phase: ctx.phase,
                 u,
                 reference,
-                distance: (reference.pose.x - s.pose.x).hypot(reference.pose.y - s.pose.y),
+                distance: crate::kinematics::distance(reference.pose, s.pose),
                 lyapunov,
                 lyapunov_rate,
             });

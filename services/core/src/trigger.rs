@@ -4,7 +4,7 @@
 //! plan, so it can predict the motion of robot and reference exactly (arcs, Remark 3) and find
 //! the first instant the rule fires: a scan at `scan_step`, then bisection to `resolution`.
 
-use crate::kinematics::{arc_with_heading, Pose, Velocity};
+use crate::kinematics::{arc_with_heading, distance, Pose, Velocity};
 use crate::laws::{approach_error_rate, error_coords, tracking_error_rate};
 use crate::plan::Plan;
 use crate::supervisor::{control_law, lyapunov_and_rate_at, ControllerConfig, Mode, Phase, PhaseContext};
@@ -146,8 +146,7 @@ enum Condition {
 
 impl Condition {
     #[inline]
-    fn holds(&self, m: &Motion, t: Nanos) -> bool {
-        let robot = m.robot_at(t);
+    fn holds(&self, m: &Motion, t: Nanos, robot: Pose) -> bool {
         let reference = m.ctx.reference(m.plan, t);
         match *self {
             Condition::Lyapunov { v0 } => {
@@ -297,19 +296,19 @@ fn self_triggered(
         Phase::Approaching => {
             let target = plan.start();
             let limit = arrival_distance(cfg);
-            let outside = (target.x - measured.x).hypot(target.y - measured.y) >= limit;
+            let outside = distance(target, measured) >= limit;
             outside.then_some((target, limit))
         }
         Phase::Tracking => None,
     };
     let fires = |t: Nanos| -> Option<TriggerReason> {
+        let robot = motion.robot_at(t);
         if let Some((target, limit)) = arrival {
-            let p = motion.robot_at(t);
-            if (target.x - p.x).hypot(target.y - p.y) < limit {
+            if distance(target, robot) < limit {
                 return Some(TriggerReason::Arrival);
             }
         }
-        condition.holds(&motion, t).then_some(TriggerReason::Rule)
+        condition.holds(&motion, t, robot).then_some(TriggerReason::Rule)
     };
     // The search never needs to look past the latest instant the guards would allow.
     let end = match settings.max_interval {
@@ -456,10 +455,10 @@ mod tests {
             u: d.u,
         };
         let cond = Condition::Lyapunov { v0: 0.01 };
-        assert!(cond.holds(&m, p.next) || p.reason == TriggerReason::Arrival);
+        assert!(cond.holds(&m, p.next, m.robot_at(p.next)) || p.reason == TriggerReason::Arrival);
         let mut t = 1_000;
         while t < p.next - 1_000 {
-            assert!(!cond.holds(&m, t), "fires earlier at {t}");
+            assert!(!cond.holds(&m, t, m.robot_at(t)), "fires earlier at {t}");
             t += 1_000;
         }
     }
