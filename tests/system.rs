@@ -127,6 +127,37 @@ fn paper_experiment_under_every_rule_equals_simulate() {
 }
 
 #[test]
+fn the_realistic_p3dx_plant_runs_identically_through_the_system() {
+    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/p3dx-experiment.toml");
+    for rule in ["lyapunov", "periodic:0.1", "error:0.5"] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run").to_string_lossy().into_owned();
+        let sim = json(&output(&[
+            "simulate",
+            "--scenario",
+            scenario,
+            "--trigger",
+            rule,
+            "--json",
+        ]));
+        let run = json(&output(&[
+            "run",
+            "--scenario",
+            scenario,
+            "--trigger",
+            rule,
+            "--out",
+            &out,
+            "--json",
+        ]));
+        for (key, value) in sim.as_object().unwrap() {
+            assert_eq!(&run[key], value, "{rule}: field {key} differs");
+        }
+        assert_eq!(run["unaccounted_publishes"].as_u64().unwrap(), 0);
+    }
+}
+
+#[test]
 fn a_sim_run_repeats_identically() {
     let dir = tempfile::tempdir().unwrap();
     let runs: Vec<Value> = (0..2)

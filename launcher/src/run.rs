@@ -32,6 +32,35 @@ pub struct RunArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Pin all five services to this CPU core [default with --clock sim: the first core this
+    /// command may run on; with --clock wall: no pinning]. In sim mode the services work
+    /// strictly one after another, and a wake-up on the same core costs about half as much as
+    /// one that crosses cores, so one core runs faster than several (see BENCHMARKS.md).
+    #[arg(long, value_name = "N", conflicts_with = "no_pin")]
+    pub cpu: Option<usize>,
+    /// Do not pin the services: let them run on any core (e.g. for several runs at once,
+    /// which would otherwise share one core).
+    #[arg(long)]
+    pub no_pin: bool,
+}
+
+impl RunArgs {
+    /// The core the services are pinned to, if any (see [`RunArgs::cpu`]); an error if the
+    /// requested core is not one this process may run on.
+    pub fn pinned_cpu(&self) -> Result<Option<usize>, CommandError> {
+        if self.no_pin {
+            return Ok(None);
+        }
+        let allowed = crate::supervise::allowed_cpus();
+        match self.cpu {
+            Some(cpu) if allowed.is_empty() || allowed.contains(&cpu) => Ok(Some(cpu)),
+            Some(cpu) => Err(CommandError::Input(format!(
+                "--cpu {cpu}: this process may run only on cores {allowed:?}"
+            ))),
+            None if self.clock == ClockMode::Sim => Ok(allowed.first().copied()),
+            None => Ok(None),
+        }
+    }
 }
 
 /// How long every service may take to come up.
@@ -42,6 +71,7 @@ const STOP_GRACE: Duration = Duration::from_millis(500);
 /// Validates everything the user gave before any process starts.
 fn prepare(args: &RunArgs) -> Result<(stc_core::Scenario, PathBuf), CommandError> {
     let (scenario, _spec) = args.scenario.load_spec()?;
+    args.pinned_cpu()?;
     if !(args.speed.is_finite() && args.speed > 0.0) {
         return Err(CommandError::Input(format!(
             "--speed must be a positive number (got {})",
@@ -102,6 +132,7 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
     reactor.attach(&statuses)?;
 
     let exe = std::env::current_exe().context("locating the stc executable")?;
+    let cpu = args.pinned_cpu()?;
     let mut group = ProcessGroup::new();
     for service in ServiceId::ALL {
         let mut cmd = Command::new(&exe);
@@ -117,6 +148,9 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
             .arg(args.clock.name())
             .arg("--speed")
             .arg(args.speed.to_string());
+        if let Some(cpu) = cpu {
+            crate::supervise::pin_to_cpu(&mut cmd, cpu);
+        }
         group.spawn(service.name(), cmd)?;
     }
 

@@ -190,6 +190,38 @@ impl Drop for ProcessGroup {
     }
 }
 
+/// The CPU cores this process may run on (its affinity mask), in increasing order; empty if
+/// the mask cannot be read.
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: sched_getaffinity fills a local, zero-initialised cpu_set_t of the size given.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&cpu| libc::CPU_ISSET(cpu, &set))
+            .collect()
+    }
+}
+
+/// Makes the child started by `command` run only on core `cpu` (set between fork and exec,
+/// so it holds from the child's first instruction and for every thread it starts).
+pub fn pin_to_cpu(command: &mut Command, cpu: usize) {
+    // SAFETY: sched_setaffinity is a plain system call (async-signal-safe); the set is built
+    // on the child's stack between fork and exec.
+    unsafe {
+        command.pre_exec(move || {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+}
+
 /// Blocks SIGINT and SIGTERM in the calling thread.
 fn block_termination_signals() {
     // SAFETY: plain libc signal-set manipulation on a local set, for this thread only.

@@ -71,6 +71,10 @@ impl IpcRunner {
             speed: 1.0,
             out: Some(dir.join("run")),
             json: false,
+            // Cases run in parallel (one per core): pinning each to the default core would
+            // put them all on the same one.
+            cpu: None,
+            no_pin: true,
         };
         let (summary, _) = crate::run::run(&args).map_err(|e| anyhow!("case {i}: {e}"))?;
         Ok(summary.report)

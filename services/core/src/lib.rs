@@ -13,6 +13,7 @@ pub mod laws;
 pub mod metrics;
 pub mod plan;
 pub mod plant;
+pub mod realism;
 pub mod report;
 pub mod scenario;
 pub mod simulate;

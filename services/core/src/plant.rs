@@ -58,6 +58,61 @@ impl IdealPlant {
     }
 }
 
+/// The robot of a run: the paper's ideal unicycle, or the realistic P3-DX model.
+#[derive(Clone, Debug)]
+pub enum Plant {
+    /// Exact arcs under held commands.
+    Ideal(IdealPlant),
+    /// Limits, servo lag, odometry errors, disturbance ([`crate::realism`]).
+    Realistic(Box<crate::realism::RealisticPlant>),
+}
+
+impl Plant {
+    /// The plant a compiled scenario asks for, at its start pose, at run time 0.
+    pub fn for_spec(spec: &crate::RunSpec) -> Self {
+        match spec.realism {
+            Some(r) if !r.is_ideal() => Plant::Realistic(Box::new(crate::realism::RealisticPlant::new(
+                r,
+                spec.start,
+                spec.trigger.plant_step,
+            ))),
+            _ => Plant::Ideal(IdealPlant::new(spec.start)),
+        }
+    }
+
+    /// Run time of the plant (ns).
+    pub fn time(&self) -> Nanos {
+        match self {
+            Plant::Ideal(p) => p.time(),
+            Plant::Realistic(p) => p.time(),
+        }
+    }
+
+    /// What the robot measures (its odometry on the realistic plant).
+    pub fn measured(&self) -> Pose {
+        match self {
+            Plant::Ideal(p) => p.pose(),
+            Plant::Realistic(p) => p.measured(),
+        }
+    }
+
+    /// Where the robot truly is.
+    pub fn true_pose(&self) -> Pose {
+        match self {
+            Plant::Ideal(p) => p.pose(),
+            Plant::Realistic(p) => p.pose(),
+        }
+    }
+
+    /// Holds `u` until `until`, appending true-pose samples on the metric grid.
+    pub fn hold(&mut self, u: Velocity, until: Nanos, grid: Nanos, samples: &mut Vec<PoseSample>) {
+        match self {
+            Plant::Ideal(p) => p.hold(u, until, grid, samples),
+            Plant::Realistic(p) => p.hold(u, until, grid, samples),
+        }
+    }
+}
+
 /// The first multiple of `grid` at or after `t` (for `t ≥ 0`, `grid > 0`).
 pub fn first_grid_point_at_or_after(t: Nanos, grid: Nanos) -> Nanos {
     let r = t.rem_euclid(grid);

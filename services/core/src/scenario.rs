@@ -34,6 +34,9 @@ pub struct Scenario {
     pub controller: ControllerConfig,
     /// The triggering rule and its guards.
     pub trigger: TriggerConfig,
+    /// Plant realism (P3-DX limits, servo lag, odometry, disturbance); ideal when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plant: Option<crate::realism::PlantRealism>,
 }
 
 fn default_step() -> f64 {
@@ -244,6 +247,8 @@ pub struct RunSpec {
     pub metric_step: Nanos,
     /// Update limit (Zeno protection).
     pub max_updates: u64,
+    /// Plant realism, if any effect is on.
+    pub realism: Option<crate::realism::PlantRealism>,
 }
 
 struct Check;
@@ -449,7 +454,35 @@ impl Scenario {
             },
             metric_step,
             max_updates: t.max_updates,
+            realism: self.plant.map(|p| p.validated()).transpose()?,
         })
+    }
+}
+
+impl crate::realism::PlantRealism {
+    /// Validates every value of the `[plant]` section.
+    pub fn validated(self) -> Result<Self, ScenarioError> {
+        if let Some(l) = self.limits {
+            Check::positive("plant.limits.v_max", l.v_max)?;
+            Check::positive("plant.limits.w_max", l.w_max)?;
+            Check::positive("plant.limits.a_max", l.a_max)?;
+            Check::positive("plant.limits.alpha_max", l.alpha_max)?;
+        }
+        if let Some(tau) = self.servo_time_constant_s {
+            Check::positive("plant.servo_time_constant_s", tau)?;
+        }
+        if let Some(o) = self.odometry {
+            Check::non_negative("plant.odometry.position_sigma", o.position_sigma)?;
+            Check::non_negative("plant.odometry.heading_sigma", o.heading_sigma)?;
+            Check::finite("plant.odometry.scale_error", o.scale_error)?;
+            Check::finite("plant.odometry.heading_drift", o.heading_drift)?;
+        }
+        if let Some(d) = self.disturbance {
+            Check::non_negative("plant.disturbance.v_max", d.v_max)?;
+            Check::non_negative("plant.disturbance.w_max", d.w_max)?;
+            Check::duration("plant.disturbance.period_s", d.period_s)?;
+        }
+        Ok(self)
     }
 }
 
@@ -562,6 +595,7 @@ pub fn preset(name: &str) -> Result<Scenario, ScenarioError> {
         reference,
         controller,
         trigger,
+        plant: None,
     };
     match name {
         "paper-reach" => Ok(base(

@@ -8,7 +8,7 @@
 
 use crate::kinematics::{Pose, Velocity};
 use crate::laws::ReferenceState;
-use crate::plant::{IdealPlant, PoseSample};
+use crate::plant::{Plant, PoseSample};
 use crate::report::{RunRecorder, RunReport, UpdateRecord};
 use crate::scenario::RunSpec;
 use crate::simulate::SimulationError;
@@ -48,7 +48,7 @@ pub fn simulate_observed<O: StepObserver + ?Sized>(
     spec: &RunSpec,
     observer: &mut O,
 ) -> Result<RunReport, SimulationError> {
-    let mut plant = IdealPlant::new(spec.start);
+    let mut plant = Plant::for_spec(spec);
     let mut supervisor = Supervisor::new(spec.controller);
     let mut recorder = RunRecorder::new(&spec.name, spec.trigger.rule.label(), spec.trigger.horizon);
     let mut samples: Vec<PoseSample> = Vec::new();
@@ -60,7 +60,7 @@ pub fn simulate_observed<O: StepObserver + ?Sized>(
                 at_s: crate::time::to_seconds(t),
             });
         }
-        let measured = plant.pose();
+        let measured = plant.measured();
         let decision = supervisor.decide(t, measured, &spec.plan);
         let prediction = predict_next(
             &spec.trigger,

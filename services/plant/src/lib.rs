@@ -6,7 +6,7 @@
 //! access. [`PlantLogic`] is the pure step function; [`service`] wraps it in iceoryx2.
 
 use ipc_types::messages::{Command, GroundTruthHeader, Header, Measurement, PoseSampleWire};
-use stc_core::plant::{IdealPlant, PoseSample};
+use stc_core::plant::{Plant, PoseSample};
 use stc_core::{Nanos, RunSpec, Velocity};
 
 pub mod service;
@@ -57,7 +57,7 @@ pub struct PlantStep {
 /// The plant's logic in simulated time: hold each command to its `t_next`, sample there.
 #[derive(Debug, Clone)]
 pub struct PlantLogic {
-    plant: IdealPlant,
+    plant: Plant,
     horizon: Nanos,
     grid: Nanos,
     expected_update: u64,
@@ -69,7 +69,7 @@ impl PlantLogic {
     /// A plant at the scenario's start pose, at run time 0.
     pub fn new(spec: &RunSpec) -> Self {
         Self {
-            plant: IdealPlant::new(spec.start),
+            plant: Plant::for_spec(spec),
             horizon: spec.trigger.horizon,
             grid: spec.metric_step,
             expected_update: 0,
@@ -89,7 +89,7 @@ impl PlantLogic {
     }
 
     fn measurement(&self) -> Measurement {
-        let pose = self.plant.pose();
+        let pose = self.plant.measured();
         Measurement {
             header: Header::at(self.plant.time()),
             sample_time_ns: self.plant.time(),

@@ -8,24 +8,93 @@ use ipc_types::messages::{
 };
 use stc_harness::stc_runtime::{Reactor, SlicePublisher, TopicPublisher, TopicSubscriber};
 use stc_harness::{ClockMode, ServiceArgs, ServiceContext};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
+
+/// Opt-in benchmark instrumentation: when this environment variable is `1`, the plant notes
+/// the wall-clock instant of every measurement publish (just before it) and, after the run,
+/// writes them to [`PUBLISH_TIMES_FILE`] in the run's output folder, one line per measurement
+/// in nanoseconds since the first. Off (the default) it costs one branch per publish.
+pub const PUBLISH_TIMES_ENV: &str = "STC_PLANT_PUBLISH_TIMES";
+/// File written in the output folder when [`PUBLISH_TIMES_ENV`] is `1`.
+pub const PUBLISH_TIMES_FILE: &str = "plant-publish-times.txt";
+
+/// The instants of the measurement publishes, when [`PUBLISH_TIMES_ENV`] asks for them.
+struct PublishTimes {
+    path: PathBuf,
+    instants: Vec<Instant>,
+}
+
+impl PublishTimes {
+    fn from_env(out: Option<&PathBuf>) -> Option<Self> {
+        let on = std::env::var(PUBLISH_TIMES_ENV).is_ok_and(|v| v == "1");
+        let out = out.filter(|_| on)?;
+        Some(Self {
+            path: out.join(PUBLISH_TIMES_FILE),
+            // Enough for the benchmarks' 80 000 updates without reallocating mid-run.
+            instants: Vec::with_capacity(1 << 17),
+        })
+    }
+
+    fn write(&self) -> Result<()> {
+        use std::fmt::Write as _;
+        let mut text = String::with_capacity(self.instants.len() * 12);
+        if let Some(first) = self.instants.first() {
+            for t in &self.instants {
+                let _ = writeln!(text, "{}", (*t - *first).as_nanos());
+            }
+        }
+        std::fs::write(&self.path, text)?;
+        Ok(())
+    }
+}
+
+/// Publishes a measurement, noting the instant if asked to.
+fn publish_measurement(
+    uplink: &mut TopicPublisher<Measurement>,
+    times: &mut Option<PublishTimes>,
+    m: Measurement,
+) -> Result<()> {
+    if let Some(t) = times {
+        t.instants.push(Instant::now());
+    }
+    uplink.publish(m)?;
+    Ok(())
+}
 
 /// Runs the plant until the launcher stops it.
 pub fn run(args: ServiceArgs) -> Result<()> {
     let mut ctx = ServiceContext::start(ServiceId::Plant, args)?;
-    let mut commands = TopicSubscriber::<Command>::open(&ctx.node, &ctx.ns, ctx.counters.clone())?;
-    let mut uplink = TopicPublisher::<Measurement>::open(&ctx.node, &ctx.ns, ctx.counters.clone())?;
-    let mut ground_truth =
+    let commands = TopicSubscriber::<Command>::open(&ctx.node, &ctx.ns, ctx.counters.clone())?;
+    let uplink = TopicPublisher::<Measurement>::open(&ctx.node, &ctx.ns, ctx.counters.clone())?;
+    let ground_truth =
         SlicePublisher::<GroundTruthHeader, PoseSampleWire>::open(&ctx.node, &ctx.ns, ctx.counters.clone())?;
     let mut reactor = Reactor::new()?;
     reactor.attach(&commands)?;
     reactor.attach(&ctx.control)?;
     ctx.connect(&[&commands, &ctx.control])?;
     ctx.announce(ServiceState::Ready)?;
+    let mut times = PublishTimes::from_env(ctx.args.out.as_ref());
     if ctx.args.clock == ClockMode::Wall {
-        return run_wall(ctx, reactor, commands, uplink, ground_truth);
+        run_wall(ctx, reactor, commands, uplink, ground_truth, &mut times)?;
+    } else {
+        run_sim(ctx, reactor, commands, uplink, ground_truth, &mut times)?;
     }
+    if let Some(t) = &times {
+        t.write()?;
+    }
+    Ok(())
+}
 
+/// The simulated-clock (lockstep) loop.
+fn run_sim(
+    mut ctx: ServiceContext,
+    mut reactor: Reactor,
+    mut commands: TopicSubscriber<Command>,
+    mut uplink: TopicPublisher<Measurement>,
+    mut ground_truth: SlicePublisher<GroundTruthHeader, PoseSampleWire>,
+    times: &mut Option<PublishTimes>,
+) -> Result<()> {
     let mut logic = PlantLogic::new(&ctx.spec);
     let mut started = false;
     let mut rejected = 0u64;
@@ -40,14 +109,14 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         }
         if !started && control.contains(&RunCommand::Start) {
             started = true;
-            uplink.publish(logic.first_measurement())?;
+            publish_measurement(&mut uplink, times, logic.first_measurement())?;
         }
         inbox.clear();
         commands.drain(|c| inbox.push(*c))?;
         for cmd in &inbox {
             match logic.on_command(cmd) {
                 Ok(step) => {
-                    publish_step(&mut ctx, step, &mut uplink, &mut ground_truth)?;
+                    publish_step(&mut ctx, step, &mut uplink, &mut ground_truth, times)?;
                 }
                 Err(e) => {
                     rejected += 1;
@@ -68,11 +137,12 @@ fn publish_step(
     step: PlantStep,
     uplink: &mut TopicPublisher<Measurement>,
     ground_truth: &mut SlicePublisher<GroundTruthHeader, PoseSampleWire>,
+    times: &mut Option<PublishTimes>,
 ) -> Result<bool> {
     ground_truth.publish(step.ground_truth, &step.samples)?;
     match step.measurement {
         Some(m) => {
-            uplink.publish(m)?;
+            publish_measurement(uplink, times, m)?;
             Ok(false)
         }
         None => {
@@ -89,6 +159,7 @@ fn run_wall(
     mut commands: TopicSubscriber<Command>,
     mut uplink: TopicPublisher<Measurement>,
     mut ground_truth: SlicePublisher<GroundTruthHeader, PoseSampleWire>,
+    times: &mut Option<PublishTimes>,
 ) -> Result<()> {
     let speed = ctx.args.speed;
     let mut logic = WallPlantLogic::new(&ctx.spec);
@@ -111,7 +182,7 @@ fn run_wall(
         }
         if epoch.is_none() && control.contains(&RunCommand::Start) {
             epoch = Some(Instant::now());
-            uplink.publish(logic.first_measurement())?;
+            publish_measurement(&mut uplink, times, logic.first_measurement())?;
         }
         let Some(e) = epoch else { continue };
         inbox.clear();
@@ -122,7 +193,7 @@ fn run_wall(
             }
         }
         if let Some(step) = logic.on_deadline(run_time(e)) {
-            publish_step(&mut ctx, step, &mut uplink, &mut ground_truth)?;
+            publish_step(&mut ctx, step, &mut uplink, &mut ground_truth, times)?;
         }
     }
     Ok(())

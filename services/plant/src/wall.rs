@@ -6,13 +6,13 @@
 
 use crate::{CommandRejected, PlantStep};
 use ipc_types::messages::{Command, GroundTruthHeader, Header, Measurement, PoseSampleWire};
-use stc_core::plant::{IdealPlant, PoseSample};
+use stc_core::plant::{Plant, PoseSample};
 use stc_core::{Nanos, RunSpec, Velocity};
 
 /// The plant's logic in real time.
 #[derive(Debug, Clone)]
 pub struct WallPlantLogic {
-    plant: IdealPlant,
+    plant: Plant,
     held: Velocity,
     horizon: Nanos,
     grid: Nanos,
@@ -32,7 +32,7 @@ impl WallPlantLogic {
     /// A plant at the scenario's start pose, standing still, at run time 0.
     pub fn new(spec: &RunSpec) -> Self {
         Self {
-            plant: IdealPlant::new(spec.start),
+            plant: Plant::for_spec(spec),
             held: Velocity::ZERO,
             horizon: spec.trigger.horizon,
             grid: spec.metric_step,
@@ -51,7 +51,7 @@ impl WallPlantLogic {
     }
 
     fn measurement(&self, index: u64) -> Measurement {
-        let pose = self.plant.pose();
+        let pose = self.plant.measured();
         Measurement {
             header: Header::at(self.plant.time()),
             sample_time_ns: self.plant.time(),
