@@ -51,9 +51,20 @@ pub enum PlanWireError {
     /// A segment of zero or negative duration.
     #[error("plan segment {0} has a non-positive duration")]
     BadDuration(usize),
+    /// The segments' durations add up to more than an `i64` of nanoseconds (292 years).
+    #[error("plan segments last longer than 2^63 ns in total (from segment {0} on)")]
+    TooLong(usize),
+    /// A finite start and finite velocities that still drive the path to a non-finite pose
+    /// (overflow of `v · duration`).
+    #[error("plan path reaches a non-finite pose")]
+    PathNotFinite,
 }
 
 /// The plan a wire message describes, validated.
+///
+/// Never panics, whatever the message: a non-finite value, a count that does not match the
+/// slice, a non-positive duration, durations summing past `i64::MAX` ns, or a path whose poses
+/// overflow to infinity are refused with a [`PlanWireError`].
 pub fn plan_from_wire(header: &PlanHeader, segments: &[PlanSegmentWire]) -> Result<Plan, PlanWireError> {
     if !(header.start_x.is_finite() && header.start_y.is_finite() && header.start_theta.is_finite()) {
         return Err(PlanWireError::NotFinite);
@@ -65,6 +76,7 @@ pub fn plan_from_wire(header: &PlanHeader, segments: &[PlanSegmentWire]) -> Resu
         });
     }
     let mut out = Vec::with_capacity(segments.len());
+    let mut total: i64 = 0;
     for (i, s) in segments.iter().enumerate() {
         if !s.is_finite() {
             return Err(PlanWireError::NotFinite);
@@ -72,15 +84,31 @@ pub fn plan_from_wire(header: &PlanHeader, segments: &[PlanSegmentWire]) -> Resu
         if s.duration_ns <= 0 {
             return Err(PlanWireError::BadDuration(i));
         }
+        // `Plan::new` adds the durations up: refuse a sum that would overflow.
+        total = total
+            .checked_add(s.duration_ns)
+            .ok_or(PlanWireError::TooLong(i))?;
         out.push(Segment {
             duration: s.duration_ns,
             velocity: Velocity::new(s.v, s.w),
         });
     }
-    Ok(Plan::new(
+    let plan = Plan::new(
         Pose::new(header.start_x, header.start_y, header.start_theta),
         out,
-    ))
+    );
+    // Every segment's start pose (a knot of the plan) and the end pose must be finite.
+    let mut t: i64 = 0;
+    for s in plan.segments() {
+        if !plan.piece_at(t).1.pose.is_finite() {
+            return Err(PlanWireError::PathNotFinite);
+        }
+        t += s.duration;
+    }
+    if !plan.end().is_finite() {
+        return Err(PlanWireError::PathNotFinite);
+    }
+    Ok(plan)
 }
 
 impl Measurement {
@@ -90,7 +118,71 @@ impl Measurement {
     }
 }
 
+/// Why a controller output is not one the controller could have produced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum ControlOutputError {
+    /// `v`, `w`, `V` or `V̇` is NaN or infinite.
+    #[error("control output carries a non-finite value")]
+    NotFinite,
+    /// The phase code is not a [`Phase`].
+    #[error("control output with invalid phase code {0}")]
+    BadPhase(u8),
+    /// A 0/1 flag with another value.
+    #[error("control output flag `{field}` is {value}, expected 0 or 1")]
+    BadFlag {
+        /// Which flag.
+        field: &'static str,
+        /// The value found.
+        value: u8,
+    },
+    /// The reference clock does not match the switch: the controller sends
+    /// `reference_epoch_ns = switch_time_ns ≥ 0` after a switch and `0, 0` before it.
+    #[error(
+        "control output with reference epoch {epoch} ns inconsistent with its switch \
+         (has_switch {has_switch}, switch time {switch_time} ns)"
+    )]
+    BadEpoch {
+        /// `reference_epoch_ns`.
+        epoch: i64,
+        /// `has_switch`.
+        has_switch: u8,
+        /// `switch_time_ns`.
+        switch_time: i64,
+    },
+}
+
 impl ControlOutput {
+    /// Checks that the output is one the controller can produce, and returns its phase
+    /// context: every float finite, a known phase code, 0/1 flags, and a reference epoch equal
+    /// to the (non-negative) switch time after a switch, 0 before it. Instants are not checked
+    /// against the run's time here (the receiver knows `t_k` and the horizon).
+    pub fn validate(&self) -> Result<PhaseContext, ControlOutputError> {
+        if !self.is_finite() {
+            return Err(ControlOutputError::NotFinite);
+        }
+        let phase = self.phase().ok_or(ControlOutputError::BadPhase(self.phase))?;
+        for (field, value) in [("stopped", self.stopped), ("has_switch", self.has_switch)] {
+            if value > 1 {
+                return Err(ControlOutputError::BadFlag { field, value });
+            }
+        }
+        let consistent = match self.has_switch {
+            1 => self.switch_time_ns >= 0 && self.reference_epoch_ns == self.switch_time_ns,
+            _ => self.switch_time_ns == 0 && self.reference_epoch_ns == 0,
+        };
+        if !consistent {
+            return Err(ControlOutputError::BadEpoch {
+                epoch: self.reference_epoch_ns,
+                has_switch: self.has_switch,
+                switch_time: self.switch_time_ns,
+            });
+        }
+        Ok(PhaseContext {
+            phase,
+            reference_epoch: self.reference_epoch_ns,
+        })
+    }
+
     /// The commanded velocity.
     pub fn velocity(&self) -> Velocity {
         Velocity::new(self.v, self.w)

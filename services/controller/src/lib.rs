@@ -6,7 +6,7 @@
 //! [`service`] wraps it in iceoryx2.
 
 use ipc_types::messages::{ControlOutput, Header, Wake};
-use stc_core::{Plan, Pose, RunSpec, Supervisor};
+use stc_core::{Nanos, Plan, Pose, RunSpec, Supervisor};
 
 pub mod service;
 
@@ -24,15 +24,40 @@ pub enum ControllerRejected {
         /// Received update.
         got: u64,
     },
+    /// A sample instant before the previous update's (or before 0), or after the horizon.
+    #[error("wake-up {index} sampled at {got} ns: must be after {after:?} ns and at most {horizon} ns")]
+    BadSampleTime {
+        /// The update.
+        index: u64,
+        /// Its sample instant.
+        got: Nanos,
+        /// The previous update's sample instant, if any.
+        after: Option<Nanos>,
+        /// The end of the run.
+        horizon: Nanos,
+    },
+    /// The laws give a non-finite control or Lyapunov value for this pose (a finite pose so
+    /// far away that `V` overflows); nothing is published.
+    #[error("wake-up {0}: the control law gives a non-finite output")]
+    NonFiniteOutput(u64),
 }
 
 /// The controller's state: the supervisor and the plan.
+///
+/// A refused wake-up (an `Err`) changes nothing but the [`rejected`](Self::rejected) count:
+/// the next valid wake-up is answered exactly as if the refused one had never come.
 #[derive(Debug, Clone)]
 pub struct ControllerLogic {
     supervisor: Supervisor,
     plan: Option<Plan>,
     waiting: Option<Wake>,
     next_update: u64,
+    /// Sample instant of the last accepted wake-up.
+    last_sample: Option<Nanos>,
+    /// `last_sample` before the wake-up now waiting for the plan (restored if it is dropped).
+    previous_sample: Option<Nanos>,
+    horizon: Nanos,
+    rejected: u64,
 }
 
 impl ControllerLogic {
@@ -43,18 +68,53 @@ impl ControllerLogic {
             plan: None,
             waiting: None,
             next_update: 0,
+            last_sample: None,
+            previous_sample: None,
+            horizon: spec.trigger.horizon,
+            rejected: 0,
         }
     }
 
+    /// Wake-ups refused so far (each an `Err` of [`on_wake`](Self::on_wake), or a waiting
+    /// wake-up whose output [`on_plan`](Self::on_plan) found non-finite).
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
     /// A new plan; returns the output for a wake-up that was waiting for it.
+    ///
+    /// If the waiting wake-up's output is non-finite it is dropped and counted as rejected,
+    /// as if it had never come (its update index is expected again).
     pub fn on_plan(&mut self, plan: Plan) -> Option<ControlOutput> {
         self.plan = Some(plan);
-        self.waiting.take().map(|w| self.compute(&w))
+        let w = self.waiting.take()?;
+        match self.compute(&w) {
+            Ok(o) => Some(o),
+            Err(_) => {
+                self.rejected += 1;
+                self.next_update = w.update_index;
+                self.last_sample = self.previous_sample;
+                None
+            }
+        }
     }
 
     /// A wake-up: the control for the measured state (or `None` until a plan is known).
+    ///
+    /// Refused: a non-finite pose, an update index other than the next one (or a second
+    /// wake-up while one waits for the plan), a sample instant not after the previous one's
+    /// (or before 0, or after the horizon), and a pose for which the laws give a non-finite
+    /// output.
     pub fn on_wake(&mut self, wake: &Wake) -> Result<Option<ControlOutput>, ControllerRejected> {
-        if !(wake.x.is_finite() && wake.y.is_finite() && wake.theta.is_finite()) {
+        let r = self.accept(wake);
+        if r.is_err() {
+            self.rejected += 1;
+        }
+        r
+    }
+
+    fn accept(&mut self, wake: &Wake) -> Result<Option<ControlOutput>, ControllerRejected> {
+        if !wake.is_finite() {
             return Err(ControllerRejected::NotFinite(wake.update_index));
         }
         if wake.update_index != self.next_update || self.waiting.is_some() {
@@ -63,20 +123,38 @@ impl ControllerLogic {
                 got: wake.update_index,
             });
         }
-        self.next_update += 1;
+        let t = wake.sample_time_ns;
+        let in_order = match self.last_sample {
+            Some(last) => t > last,
+            None => t >= 0,
+        };
+        if !in_order || t > self.horizon {
+            return Err(ControllerRejected::BadSampleTime {
+                index: wake.update_index,
+                got: t,
+                after: self.last_sample,
+                horizon: self.horizon,
+            });
+        }
         if self.plan.is_none() {
             self.waiting = Some(*wake);
+            self.next_update += 1;
+            self.previous_sample = self.last_sample;
+            self.last_sample = Some(t);
             return Ok(None);
         }
-        Ok(Some(self.compute(wake)))
+        let out = self.compute(wake)?;
+        self.next_update += 1;
+        self.last_sample = Some(t);
+        Ok(Some(out))
     }
 
-    fn compute(&mut self, wake: &Wake) -> ControlOutput {
+    /// The output for a wake-up; the supervisor is updated only if the output is finite.
+    fn compute(&mut self, wake: &Wake) -> Result<ControlOutput, ControllerRejected> {
         let plan = self.plan.as_ref().expect("computed only with a plan");
-        let d = self
-            .supervisor
-            .decide(wake.sample_time_ns, Pose::new(wake.x, wake.y, wake.theta), plan);
-        ControlOutput {
+        let mut supervisor = self.supervisor.clone();
+        let d = supervisor.decide(wake.sample_time_ns, Pose::new(wake.x, wake.y, wake.theta), plan);
+        let out = ControlOutput {
             header: Header::at(wake.sample_time_ns),
             update_index: wake.update_index,
             v: d.u.v,
@@ -88,7 +166,12 @@ impl ControllerLogic {
             has_switch: d.switch_time.is_some() as u8,
             switch_time_ns: d.switch_time.unwrap_or(0),
             reference_epoch_ns: d.context.reference_epoch,
+        };
+        if !out.is_finite() {
+            return Err(ControllerRejected::NonFiniteOutput(wake.update_index));
         }
+        self.supervisor = supervisor;
+        Ok(out)
     }
 }
 
@@ -134,5 +217,56 @@ mod tests {
             Err(ControllerRejected::OutOfOrder { expected: 0, got: 2 })
         );
         assert!(c.on_wake(&wake(0, 0, 1.0)).unwrap().is_some());
+    }
+
+    #[test]
+    fn every_rejection_is_counted_and_changes_nothing() {
+        let spec = stc_core::preset("paper-experiment").unwrap().compile().unwrap();
+        let mut c = ControllerLogic::new(&spec);
+        let mut fresh = ControllerLogic::new(&spec);
+        c.on_plan(spec.plan.clone());
+        fresh.on_plan(spec.plan.clone());
+        assert_eq!(c.rejected(), 0);
+        assert!(matches!(
+            c.on_wake(&wake(0, -1, -20.0)),
+            Err(ControllerRejected::BadSampleTime { .. })
+        ));
+        assert!(matches!(
+            c.on_wake(&wake(0, spec.trigger.horizon + 1, -20.0)),
+            Err(ControllerRejected::BadSampleTime { .. })
+        ));
+        // A finite pose so far away that V overflows: nothing is published.
+        assert_eq!(
+            c.on_wake(&wake(0, 0, -1e200)),
+            Err(ControllerRejected::NonFiniteOutput(0))
+        );
+        assert_eq!(c.on_wake(&wake(0, 0, -20.0)), fresh.on_wake(&wake(0, 0, -20.0)));
+        // Time going backwards, or standing still.
+        assert!(matches!(
+            c.on_wake(&wake(1, 0, -0.5)),
+            Err(ControllerRejected::BadSampleTime { after: Some(0), .. })
+        ));
+        assert_eq!(
+            c.on_wake(&wake(1, 1_000, f64::NAN)),
+            Err(ControllerRejected::NotFinite(1))
+        );
+        assert_eq!(c.rejected(), 5);
+        // Near the path's start: the supervisor switches, as it would without the refusals.
+        let out = c.on_wake(&wake(1, 5_000, -0.5));
+        assert_eq!(out, fresh.on_wake(&wake(1, 5_000, -0.5)));
+        assert_eq!(out.unwrap().unwrap().has_switch, 1);
+        assert_eq!(c.rejected(), 5);
+    }
+
+    #[test]
+    fn a_waiting_wake_up_with_a_non_finite_output_is_dropped_and_expected_again() {
+        let spec = stc_core::preset("paper-reach").unwrap().compile().unwrap();
+        let mut c = ControllerLogic::new(&spec);
+        assert_eq!(c.on_wake(&wake(0, 0, -1e200)), Ok(None));
+        assert_eq!(c.on_plan(spec.plan.clone()), None);
+        assert_eq!(c.rejected(), 1);
+        let mut fresh = ControllerLogic::new(&spec);
+        fresh.on_plan(spec.plan.clone());
+        assert_eq!(c.on_wake(&wake(0, 0, -10.0)), fresh.on_wake(&wake(0, 0, -10.0)));
     }
 }

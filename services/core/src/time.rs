@@ -10,10 +10,11 @@ pub type Nanos = i64;
 /// Nanoseconds in one second.
 pub const NANOS_PER_SECOND: Nanos = 1_000_000_000;
 
-/// Seconds as `f64` from nanoseconds.
+/// Seconds as `f64` from nanoseconds (a correctly rounded division, so that whole and
+/// decimal instants print as written: 120 s is 120.0, not 120.00000000000001).
 #[inline]
 pub fn to_seconds(t: Nanos) -> f64 {
-    t as f64 * 1e-9
+    t as f64 / 1e9
 }
 
 /// Nanoseconds from seconds, rounded to the nearest nanosecond.

@@ -14,6 +14,7 @@ pub mod replay;
 pub mod service;
 
 use airtime::Airtime80211g;
+use ipc_types::convert::ControlOutputError;
 use ipc_types::messages::{
     Command, ControlOutput, GroundTruthHeader, Measurement, PoseSampleWire, PredictionMsg,
 };
@@ -44,7 +45,8 @@ impl LinkCounter {
         self.publishes += 1;
         self.bytes += bytes as u64;
         self.airtime_s += airtime.access_seconds(bytes);
-        if seq > self.last_seq + 1 {
+        // `seq > last + 1`, written so that `last_seq = u64::MAX` cannot overflow.
+        if seq > self.last_seq && seq - self.last_seq > 1 {
             self.gaps += seq - self.last_seq - 1;
         }
         if seq <= self.last_seq {
@@ -135,8 +137,63 @@ pub struct SystemSummary {
     pub lateness: Option<LatenessStats>,
 }
 
+/// Why the monitor refused a message's content (it is counted in
+/// [`MonitorLogic::rejected`] and not recorded).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum MonitorRejected {
+    /// A NaN or infinite value.
+    #[error("{0} carries a non-finite value")]
+    NotFinite(&'static str),
+    /// An update index other than the next one on its topic: a duplicate, one already
+    /// recorded, or one out of order.
+    #[error("{topic} for update {got} while expecting update {expected}")]
+    UnexpectedUpdate {
+        /// Which message.
+        topic: &'static str,
+        /// The next index expected on that topic.
+        expected: u64,
+        /// The index received.
+        got: u64,
+    },
+    /// Instants outside the run, going backwards, or in the wrong order.
+    #[error("{topic} for update {index} has impossible instants: {detail}")]
+    BadTimes {
+        /// Which message.
+        topic: &'static str,
+        /// Its update index.
+        index: u64,
+        /// What is wrong.
+        detail: String,
+    },
+    /// A controller output the controller cannot have produced.
+    #[error("control output {index}: {error}")]
+    InvalidControl {
+        /// Its update index.
+        index: u64,
+        /// What is wrong.
+        error: ControlOutputError,
+    },
+    /// An unknown trigger-reason code.
+    #[error("prediction {index} with unknown reason code {code}")]
+    BadReason {
+        /// Its update index.
+        index: u64,
+        /// The code.
+        code: u8,
+    },
+    /// Ground truth after the final interval.
+    #[error("ground truth for update {0} after the final interval")]
+    AfterFinal(u64),
+}
+
 /// The monitor's state during a run.
-#[derive(Debug)]
+///
+/// Every message is validated before it is recorded. A refused message is counted in
+/// [`rejected`](Self::rejected) and changes nothing else — with one exception by design: a
+/// measurement or command with invalid content still occupied the wireless channel, so it is
+/// still accounted as a channel access (publishes, bytes, airtime, sequence numbers); only its
+/// content (sample instant, scheduled instant) is ignored.
+#[derive(Debug, Clone)]
 pub struct MonitorLogic {
     recorder: RunRecorder,
     horizon: Nanos,
@@ -154,6 +211,22 @@ pub struct MonitorLogic {
     poses: Vec<(Nanos, Pose, Pose)>,
     sample_times: BTreeMap<u64, Nanos>,
     scheduled: BTreeMap<u64, Nanos>,
+    /// Per topic: the next update index expected and the latest instant seen (the last
+    /// sample instant, the last `t_next`, the last interval end).
+    measurements_seen: Expect,
+    commands_seen: Expect,
+    controls_seen: Expect,
+    predictions_seen: Expect,
+    intervals_seen: Expect,
+}
+
+/// What the next message of one topic must carry.
+#[derive(Clone, Copy, Debug, Default)]
+struct Expect {
+    /// The next update index.
+    index: u64,
+    /// The earliest valid instant of the next message.
+    earliest: Nanos,
 }
 
 impl MonitorLogic {
@@ -176,6 +249,60 @@ impl MonitorLogic {
             poses: Vec::new(),
             sample_times: BTreeMap::new(),
             scheduled: BTreeMap::new(),
+            measurements_seen: Expect::default(),
+            commands_seen: Expect::default(),
+            controls_seen: Expect::default(),
+            predictions_seen: Expect::default(),
+            intervals_seen: Expect::default(),
+        }
+    }
+
+    fn count(&mut self, r: Result<(), MonitorRejected>) -> Result<(), MonitorRejected> {
+        if r.is_err() {
+            self.rejected += 1;
+        }
+        r
+    }
+
+    fn expect_index(topic: &'static str, e: Expect, got: u64) -> Result<(), MonitorRejected> {
+        if got == e.index {
+            Ok(())
+        } else {
+            Err(MonitorRejected::UnexpectedUpdate {
+                topic,
+                expected: e.index,
+                got,
+            })
+        }
+    }
+
+    /// Checks `earliest ≤ t_k < t_next ≤ horizon` (`t_next` only if given; `t_k ≤ horizon`
+    /// when it is not).
+    fn check_times(
+        &self,
+        topic: &'static str,
+        index: u64,
+        earliest: Nanos,
+        t_k: Nanos,
+        t_next: Option<Nanos>,
+    ) -> Result<(), MonitorRejected> {
+        let bad = |detail: String| {
+            Err(MonitorRejected::BadTimes {
+                topic,
+                index,
+                detail,
+            })
+        };
+        if t_k < earliest {
+            return bad(format!("t = {t_k} ns is before {earliest} ns"));
+        }
+        match t_next {
+            None if t_k > self.horizon => bad(format!("t = {t_k} ns is after the horizon {} ns", self.horizon)),
+            Some(next) if next <= t_k || next > self.horizon => bad(format!(
+                "t_next = {next} ns is not in (t_k = {t_k}, horizon = {}] ns",
+                self.horizon
+            )),
+            _ => Ok(()),
         }
     }
 
@@ -185,46 +312,212 @@ impl MonitorLogic {
         self.flush();
     }
 
-    /// An uplink publish.
+    /// An uplink publish: always a channel access; its sample instant is recorded (for the
+    /// lateness statistics) only if the measurement is valid ([`try_on_measurement`]).
+    ///
+    /// [`try_on_measurement`]: Self::try_on_measurement
     pub fn on_measurement(&mut self, m: &Measurement) {
+        let _ = self.try_on_measurement(m);
+    }
+
+    /// [`on_measurement`](Self::on_measurement), saying why the content was refused: a
+    /// non-finite pose, an update index other than the next one, or a sample instant before
+    /// the previous one (before 0 at first) or after the horizon.
+    pub fn try_on_measurement(&mut self, m: &Measurement) -> Result<(), MonitorRejected> {
         self.uplink
             .observe(m.header.seq, std::mem::size_of::<Measurement>(), &self.airtime);
+        let r = self.check_measurement(m);
+        self.count(r)?;
+        self.measurements_seen = Expect {
+            index: m.update_index + 1,
+            earliest: m.sample_time_ns,
+        };
         self.sample_times.insert(m.update_index, m.sample_time_ns);
+        Ok(())
     }
 
-    /// A downlink publish.
+    fn check_measurement(&self, m: &Measurement) -> Result<(), MonitorRejected> {
+        if !m.is_finite() {
+            return Err(MonitorRejected::NotFinite("measurement"));
+        }
+        let e = self.measurements_seen;
+        Self::expect_index("measurement", e, m.update_index)?;
+        // Strictly after the previous sample: two updates never share an instant.
+        let earliest = if m.update_index == 0 { 0 } else { e.earliest.saturating_add(1) };
+        self.check_times("measurement", m.update_index, earliest, m.sample_time_ns, None)
+    }
+
+    /// A downlink publish: always a channel access; its scheduled instant is recorded only
+    /// if the command is valid ([`try_on_command`]).
+    ///
+    /// [`try_on_command`]: Self::try_on_command
     pub fn on_command(&mut self, c: &Command) {
+        let _ = self.try_on_command(c);
+    }
+
+    /// [`on_command`](Self::on_command), saying why the content was refused: a non-finite
+    /// velocity, an update index other than the next one, or instants not satisfying
+    /// `previous t_next ≤ t_k < t_next ≤ horizon`.
+    pub fn try_on_command(&mut self, c: &Command) -> Result<(), MonitorRejected> {
         self.downlink
             .observe(c.header.seq, std::mem::size_of::<Command>(), &self.airtime);
+        let r = self.check_command(c);
+        self.count(r)?;
+        self.commands_seen = Expect {
+            index: c.update_index + 1,
+            earliest: c.t_next_ns,
+        };
         self.scheduled.insert(c.update_index + 1, c.t_next_ns);
+        Ok(())
     }
 
-    /// A controller output.
-    pub fn on_control(&mut self, o: &ControlOutput) {
-        if o.phase().is_none() {
-            self.rejected += 1;
-            return;
+    fn check_command(&self, c: &Command) -> Result<(), MonitorRejected> {
+        if !c.is_finite() {
+            return Err(MonitorRejected::NotFinite("command"));
         }
+        let e = self.commands_seen;
+        Self::expect_index("command", e, c.update_index)?;
+        self.check_times("command", c.update_index, e.earliest, c.t_k_ns, Some(c.t_next_ns))
+    }
+
+    /// A controller output; recorded only if valid ([`try_on_control`]).
+    ///
+    /// [`try_on_control`]: Self::try_on_control
+    pub fn on_control(&mut self, o: &ControlOutput) {
+        let _ = self.try_on_control(o);
+    }
+
+    /// [`on_control`](Self::on_control), saying why it was refused: a non-finite value
+    /// (`V` included), an unknown phase code, flags other than 0/1, a reference epoch that
+    /// does not match the switch or lies after the horizon, or an update index other than
+    /// the next one (a duplicate, or one already recorded).
+    pub fn try_on_control(&mut self, o: &ControlOutput) -> Result<(), MonitorRejected> {
+        let r = self.check_control(o);
+        self.count(r)?;
+        self.controls_seen.index = o.update_index + 1;
         self.controls.insert(o.update_index, *o);
         self.flush();
+        Ok(())
     }
 
-    /// A scheduler prediction.
-    pub fn on_prediction(&mut self, p: &PredictionMsg) {
-        if TriggerReason::from_code(p.reason).is_none() {
-            self.rejected += 1;
-            return;
+    fn check_control(&self, o: &ControlOutput) -> Result<(), MonitorRejected> {
+        let ctx = o.validate().map_err(|error| MonitorRejected::InvalidControl {
+            index: o.update_index,
+            error,
+        })?;
+        Self::expect_index("control output", self.controls_seen, o.update_index)?;
+        if ctx.reference_epoch > self.horizon {
+            return Err(MonitorRejected::BadTimes {
+                topic: "control output",
+                index: o.update_index,
+                detail: format!("reference epoch {} ns", ctx.reference_epoch),
+            });
         }
+        Ok(())
+    }
+
+    /// A scheduler prediction; recorded only if valid ([`try_on_prediction`]).
+    ///
+    /// [`try_on_prediction`]: Self::try_on_prediction
+    pub fn on_prediction(&mut self, p: &PredictionMsg) {
+        let _ = self.try_on_prediction(p);
+    }
+
+    /// [`on_prediction`](Self::on_prediction), saying why it was refused: an unknown reason
+    /// code, an update index other than the next one, or instants not satisfying
+    /// `previous t_next ≤ t_k < t_next ≤ horizon`.
+    pub fn try_on_prediction(&mut self, p: &PredictionMsg) -> Result<(), MonitorRejected> {
+        let r = self.check_prediction(p);
+        self.count(r)?;
+        self.predictions_seen = Expect {
+            index: p.update_index + 1,
+            earliest: p.t_next_ns,
+        };
         self.predictions.insert(p.update_index, *p);
         self.flush();
+        Ok(())
     }
 
-    /// Ground truth of one interval.
+    fn check_prediction(&self, p: &PredictionMsg) -> Result<(), MonitorRejected> {
+        if TriggerReason::from_code(p.reason).is_none() {
+            return Err(MonitorRejected::BadReason {
+                index: p.update_index,
+                code: p.reason,
+            });
+        }
+        let e = self.predictions_seen;
+        Self::expect_index("prediction", e, p.update_index)?;
+        self.check_times("prediction", p.update_index, e.earliest, p.t_k_ns, Some(p.t_next_ns))
+    }
+
+    /// Ground truth of one interval; recorded only if valid ([`try_on_ground_truth`]).
+    ///
+    /// [`try_on_ground_truth`]: Self::try_on_ground_truth
     pub fn on_ground_truth(&mut self, h: &GroundTruthHeader, samples: &[PoseSampleWire]) {
+        let _ = self.try_on_ground_truth(h, samples);
+    }
+
+    /// [`on_ground_truth`](Self::on_ground_truth), saying why it was refused: a non-finite
+    /// sample, an update index other than the next interval's, anything after the final
+    /// interval, an `is_final` flag other than 0/1, an interval not within
+    /// `[previous end, horizon]` (a final one must end at the horizon), or sample instants
+    /// not strictly increasing inside `[start, end)`.
+    pub fn try_on_ground_truth(
+        &mut self,
+        h: &GroundTruthHeader,
+        samples: &[PoseSampleWire],
+    ) -> Result<(), MonitorRejected> {
+        let r = self.check_ground_truth(h, samples);
+        self.count(r)?;
+        self.intervals_seen = Expect {
+            index: h.update_index + 1,
+            earliest: h.interval_end_ns,
+        };
         self.ground_truth
             .insert(h.update_index, samples.iter().map(PoseSample::from).collect());
         self.final_interval_seen |= h.final_interval();
         self.flush();
+        Ok(())
+    }
+
+    fn check_ground_truth(&self, h: &GroundTruthHeader, samples: &[PoseSampleWire]) -> Result<(), MonitorRejected> {
+        const TOPIC: &str = "ground truth";
+        if !samples.iter().all(PoseSampleWire::is_finite) {
+            return Err(MonitorRejected::NotFinite(TOPIC));
+        }
+        if self.final_interval_seen {
+            return Err(MonitorRejected::AfterFinal(h.update_index));
+        }
+        let e = self.intervals_seen;
+        Self::expect_index(TOPIC, e, h.update_index)?;
+        let bad = |detail: String| {
+            Err(MonitorRejected::BadTimes {
+                topic: TOPIC,
+                index: h.update_index,
+                detail,
+            })
+        };
+        if h.is_final > 1 {
+            return bad(format!("is_final = {}", h.is_final));
+        }
+        let (start, end) = (h.interval_start_ns, h.interval_end_ns);
+        if start < e.earliest || end <= start || end > self.horizon {
+            return bad(format!(
+                "interval [{start}, {end}) ns is not within [{}, {}] ns",
+                e.earliest, self.horizon
+            ));
+        }
+        if h.final_interval() && end != self.horizon {
+            return bad(format!("the final interval ends at {end} ns, not at the horizon"));
+        }
+        let mut after = start.checked_sub(1);
+        for s in samples {
+            if after.is_some_and(|a| s.t_ns <= a) || s.t_ns < start || s.t_ns >= end {
+                return bad(format!("sample at {} ns out of order or outside [{start}, {end})", s.t_ns));
+            }
+            after = Some(s.t_ns);
+        }
+        Ok(())
     }
 
     /// True once the last interval's ground truth has been accounted for.
@@ -247,7 +540,10 @@ impl MonitorLogic {
         (self.uplink, self.downlink)
     }
 
-    /// Messages refused as invalid.
+    /// Messages refused as invalid so far, on every topic: non-finite values, unknown codes,
+    /// duplicate or out-of-order update indices, impossible instants. None of them was
+    /// recorded (invalid measurements and commands still count as channel accesses). Not
+    /// part of [`SystemSummary`]; the services report it alongside.
     pub fn rejected(&self) -> u64 {
         self.rejected
     }
@@ -258,6 +554,7 @@ impl MonitorLogic {
             self.controls.get(&self.next_update),
             self.predictions.get(&self.next_update),
         ) {
+            // Both were validated on arrival.
             let (Some(phase), Some(reason)) = (o.phase(), TriggerReason::from_code(p.reason)) else {
                 break;
             };
@@ -317,8 +614,8 @@ impl MonitorLogic {
                 .unwrap_or(0)
                 .max(l.gaps)
         };
-        let unaccounted =
-            missing(&self.uplink, publishers.uplink) + missing(&self.downlink, publishers.downlink);
+        let unaccounted = missing(&self.uplink, publishers.uplink)
+            .saturating_add(missing(&self.downlink, publishers.downlink));
         let horizon_s = stc_core::time::to_seconds(self.horizon);
         let accesses = self.uplink.publishes + self.downlink.publishes;
         SystemSummary {
@@ -387,5 +684,113 @@ mod tests {
             },
         );
         assert_eq!(clean.channel.unaccounted_publishes, 1);
+    }
+
+    #[test]
+    fn invalid_messages_are_counted_and_never_recorded() {
+        use ipc_types::messages::Header;
+        let horizon = 2_000;
+        let mut m = MonitorLogic::new("s", "t", horizon);
+        m.on_plan(Plan::fixed(Pose::new(0.0, 0.0, 0.0)));
+        let control = |index| ControlOutput {
+            update_index: index,
+            v: 0.5,
+            lyapunov: 1.0,
+            ..Default::default()
+        };
+        let prediction = |index, t_k, t_next| PredictionMsg {
+            update_index: index,
+            t_k_ns: t_k,
+            t_next_ns: t_next,
+            reason: TriggerReason::Rule.code(),
+            ..Default::default()
+        };
+        let truth = |index, start, end, is_final| GroundTruthHeader {
+            header: Header::at(start),
+            update_index: index,
+            interval_start_ns: start,
+            interval_end_ns: end,
+            is_final,
+        };
+        let sample = |t| PoseSampleWire {
+            t_ns: t,
+            x: 1.0,
+            y: 0.0,
+            theta: 0.0,
+        };
+        let mut nan_v = control(0);
+        nan_v.lyapunov = f64::NAN;
+        let mut phase = control(0);
+        phase.phase = 7;
+        assert_eq!(m.try_on_control(&nan_v), Err(MonitorRejected::InvalidControl {
+            index: 0,
+            error: ControlOutputError::NotFinite
+        }));
+        assert!(m.try_on_control(&phase).is_err());
+        assert!(m.try_on_control(&control(1)).is_err());
+        m.try_on_control(&control(0)).unwrap();
+        // A duplicate of an output already received.
+        assert!(matches!(
+            m.try_on_control(&control(0)),
+            Err(MonitorRejected::UnexpectedUpdate { expected: 1, got: 0, .. })
+        ));
+        let mut reason = prediction(0, 0, 1_000);
+        reason.reason = 99;
+        assert_eq!(m.try_on_prediction(&reason), Err(MonitorRejected::BadReason { index: 0, code: 99 }));
+        assert!(m.try_on_prediction(&prediction(0, 0, 0)).is_err());
+        assert!(m.try_on_prediction(&prediction(0, -5, 1_000)).is_err());
+        assert!(m.try_on_prediction(&prediction(0, 0, horizon + 1)).is_err());
+        m.try_on_prediction(&prediction(0, 0, 1_000)).unwrap();
+        assert_eq!(m.updates_recorded(), 1);
+        // Already recorded.
+        assert!(m.try_on_prediction(&prediction(0, 0, 1_000)).is_err());
+        // Going backwards: t_k before the previous t_next.
+        assert!(m.try_on_prediction(&prediction(1, 999, 2_000)).is_err());
+        let mut nan_sample = sample(0);
+        nan_sample.y = f64::NAN;
+        assert_eq!(
+            m.try_on_ground_truth(&truth(0, 0, 1_000, 0), &[nan_sample]),
+            Err(MonitorRejected::NotFinite("ground truth"))
+        );
+        assert!(m.try_on_ground_truth(&truth(0, 0, 1_000, 7), &[sample(0)]).is_err());
+        assert!(m.try_on_ground_truth(&truth(0, 0, 1_000, 1), &[sample(0)]).is_err());
+        assert!(m.try_on_ground_truth(&truth(0, 0, 1_000, 0), &[sample(500), sample(500)]).is_err());
+        assert!(m.try_on_ground_truth(&truth(0, 0, 1_000, 0), &[sample(1_000)]).is_err());
+        m.try_on_ground_truth(&truth(0, 0, 1_000, 0), &[sample(0), sample(500)]).unwrap();
+        assert!(m.try_on_ground_truth(&truth(0, 0, 1_000, 0), &[sample(0)]).is_err());
+        // Measurements and commands: still channel accesses, content refused.
+        let mut nan_m = Measurement::default();
+        nan_m.header.seq = 1;
+        nan_m.x = f64::NAN;
+        assert!(m.try_on_measurement(&nan_m).is_err());
+        let bad_cmd = Command {
+            header: Header { t_ns: 0, seq: 1 },
+            update_index: u64::MAX,
+            t_next_ns: 1_000,
+            ..Default::default()
+        };
+        assert!(m.try_on_command(&bad_cmd).is_err());
+        assert_eq!((m.link_counts().0.publishes, m.link_counts().1.publishes), (1, 1));
+        assert_eq!(m.lateness(), None);
+        assert_eq!(m.rejected(), 18);
+        let r = m.summary("sim", PublisherCounts::default()).report;
+        assert_eq!((r.updates, r.d_rms_m, r.lyapunov_at_updates), (1, 1.0, vec![1.0]));
+    }
+
+    #[test]
+    fn absurd_sequence_numbers_do_not_overflow() {
+        let mut m = MonitorLogic::new("s", "t", 1_000);
+        for seq in [u64::MAX, u64::MAX, 3] {
+            m.on_measurement(&Measurement {
+                header: ipc_types::messages::Header { t_ns: 0, seq },
+                ..Default::default()
+            });
+            m.on_command(&Command {
+                header: ipc_types::messages::Header { t_ns: 0, seq },
+                ..Default::default()
+            });
+        }
+        let s = m.summary("sim", PublisherCounts::default());
+        assert_eq!(s.channel.unaccounted_publishes, u64::MAX);
     }
 }

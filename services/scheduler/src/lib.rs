@@ -5,8 +5,9 @@
 //! `{v, w, t_k, t_{k+1}}` to the robot (downlink). [`SchedulerLogic`] is the pure step
 //! function; [`service`] wraps it in iceoryx2.
 
+use ipc_types::convert::ControlOutputError;
 use ipc_types::messages::{Command, ControlOutput, Header, Measurement, PredictionMsg, Wake};
-use stc_core::{predict_next, Plan, RunSpec};
+use stc_core::{predict_next, Nanos, PhaseContext, Plan, RunSpec};
 
 pub mod service;
 
@@ -35,9 +36,50 @@ pub enum SchedulerRejected {
     /// An invalid phase code.
     #[error("control output with invalid phase code {0}")]
     BadPhase(u8),
+    /// A control output the controller cannot have produced (flags, reference epoch).
+    #[error("{0}")]
+    InvalidControl(ControlOutputError),
+    /// A control output whose reference clock starts after the update it answers.
+    #[error("control output for update {index} has reference epoch {epoch} ns after t_k = {t_k} ns")]
+    EpochAfterUpdate {
+        /// The update.
+        index: u64,
+        /// Its reference epoch.
+        epoch: Nanos,
+        /// Its sample instant.
+        t_k: Nanos,
+    },
+    /// A measurement sampled before the instant the last command asked for, or after the
+    /// end of the run.
+    #[error("measurement {index} sampled at {got} ns, outside [{earliest}, {horizon}] ns")]
+    BadSampleTime {
+        /// The measurement's update index.
+        index: u64,
+        /// Its sample instant.
+        got: Nanos,
+        /// The earliest valid instant (the last command's `t_next`, 0 at first).
+        earliest: Nanos,
+        /// The end of the run.
+        horizon: Nanos,
+    },
+    /// A measurement after the command that ended the run.
+    #[error("measurement {0} after the end of the run")]
+    RunOver(u64),
+    /// A plan whose version is not newer than the one in use.
+    #[error("plan version {got} is not newer than version {current} in use")]
+    StalePlan {
+        /// The version in use.
+        current: u64,
+        /// The version received.
+        got: u64,
+    },
 }
 
 /// The scheduler's state: the plan, and the update in progress.
+///
+/// Every message is validated before it touches the state: a refused message (an `Err`, or a
+/// stale plan) changes nothing but the [`rejected`](Self::rejected) count, so the next valid
+/// message is handled exactly as if the refused one had never come.
 #[derive(Debug, Clone)]
 pub struct SchedulerLogic {
     spec: RunSpec,
@@ -47,6 +89,11 @@ pub struct SchedulerLogic {
     /// The measurement whose control is awaited.
     serving: Option<Measurement>,
     next_measurement: u64,
+    /// The `t_next` of the last command sent: the earliest instant of the next measurement.
+    earliest_sample: Nanos,
+    /// True once a command reached the horizon.
+    over: bool,
+    rejected: u64,
 }
 
 impl SchedulerLogic {
@@ -58,13 +105,45 @@ impl SchedulerLogic {
             waiting: None,
             serving: None,
             next_measurement: 0,
+            earliest_sample: 0,
+            over: false,
+            rejected: 0,
         }
     }
 
+    /// Messages refused so far (measurements, control outputs and stale plans).
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
+    fn count<T>(&mut self, r: Result<T, SchedulerRejected>) -> Result<T, SchedulerRejected> {
+        if r.is_err() {
+            self.rejected += 1;
+        }
+        r
+    }
+
     /// A new plan version; returns the wake-up of a measurement that was waiting for it.
+    ///
+    /// A plan whose version is not newer than the one in use is refused (counted in
+    /// [`rejected`](Self::rejected), returns `None`); [`accept_plan`](Self::accept_plan)
+    /// says why.
     pub fn on_plan(&mut self, version: u64, plan: Plan) -> Option<Wake> {
+        self.accept_plan(version, plan).unwrap_or(None)
+    }
+
+    /// [`on_plan`](Self::on_plan) with the refusal of a stale version as an error.
+    pub fn accept_plan(&mut self, version: u64, plan: Plan) -> Result<Option<Wake>, SchedulerRejected> {
+        let r = match self.plan {
+            Some((current, _)) if version <= current => Err(SchedulerRejected::StalePlan {
+                current,
+                got: version,
+            }),
+            _ => Ok(()),
+        };
+        self.count(r)?;
         self.plan = Some((version, plan));
-        self.waiting.take().map(|m| self.serve(m))
+        Ok(self.waiting.take().map(|m| self.serve(m)))
     }
 
     /// The plan version in use, if any.
@@ -73,9 +152,27 @@ impl SchedulerLogic {
     }
 
     /// A measurement: returns the wake-up for the controller (or `None` until a plan is known).
+    ///
+    /// Refused: a non-finite pose, an update index other than the next one, a measurement
+    /// while another update is being served, one sampled before the last command's `t_next`
+    /// or after the horizon, and any measurement after the command that ended the run.
     pub fn on_measurement(&mut self, m: &Measurement) -> Result<Option<Wake>, SchedulerRejected> {
-        if !(m.x.is_finite() && m.y.is_finite() && m.theta.is_finite()) {
+        let r = self.check_measurement(m);
+        self.count(r)?;
+        self.next_measurement += 1;
+        if self.plan.is_none() {
+            self.waiting = Some(*m);
+            return Ok(None);
+        }
+        Ok(Some(self.serve(*m)))
+    }
+
+    fn check_measurement(&self, m: &Measurement) -> Result<(), SchedulerRejected> {
+        if !m.is_finite() {
             return Err(SchedulerRejected::NotFinite("measurement"));
+        }
+        if self.over {
+            return Err(SchedulerRejected::RunOver(m.update_index));
         }
         if m.update_index != self.next_measurement || self.serving.is_some() || self.waiting.is_some() {
             return Err(SchedulerRejected::UnexpectedMeasurement {
@@ -83,12 +180,16 @@ impl SchedulerLogic {
                 got: m.update_index,
             });
         }
-        self.next_measurement += 1;
-        if self.plan.is_none() {
-            self.waiting = Some(*m);
-            return Ok(None);
+        let horizon = self.spec.trigger.horizon;
+        if m.sample_time_ns < self.earliest_sample || m.sample_time_ns > horizon {
+            return Err(SchedulerRejected::BadSampleTime {
+                index: m.update_index,
+                got: m.sample_time_ns,
+                earliest: self.earliest_sample,
+                horizon,
+            });
         }
-        Ok(Some(self.serve(*m)))
+        Ok(())
     }
 
     fn serve(&mut self, m: Measurement) -> Wake {
@@ -104,20 +205,13 @@ impl SchedulerLogic {
     }
 
     /// The controller's output: predict the next instant and build prediction and command.
+    ///
+    /// Refused: a non-finite value (`v`, `w`, `V` or `V̇`), an output for another update
+    /// than the one being served, an unknown phase code, flags other than 0/1, and a
+    /// reference epoch that does not match the switch or lies after the update.
     pub fn on_control(&mut self, out: &ControlOutput) -> Result<(PredictionMsg, Command), SchedulerRejected> {
-        if !(out.v.is_finite() && out.w.is_finite()) {
-            return Err(SchedulerRejected::NotFinite("control output"));
-        }
-        let m = match self.serving {
-            Some(m) if m.update_index == out.update_index => m,
-            other => {
-                return Err(SchedulerRejected::UnexpectedControl {
-                    expected: other.map(|m| m.update_index),
-                    got: out.update_index,
-                })
-            }
-        };
-        let ctx = out.context().ok_or(SchedulerRejected::BadPhase(out.phase))?;
+        let r = self.check_control(out);
+        let (m, ctx) = self.count(r)?;
         let (version, plan) = self
             .plan
             .as_ref()
@@ -133,6 +227,8 @@ impl SchedulerLogic {
             out.velocity(),
         );
         self.serving = None;
+        self.earliest_sample = p.next;
+        self.over = p.next >= self.spec.trigger.horizon;
         let prediction = PredictionMsg {
             header: Header::at(t_k),
             update_index: out.update_index,
@@ -151,6 +247,34 @@ impl SchedulerLogic {
             apply_from_ns: t_k,
         };
         Ok((prediction, command))
+    }
+
+    fn check_control(&self, out: &ControlOutput) -> Result<(Measurement, PhaseContext), SchedulerRejected> {
+        if !out.is_finite() {
+            return Err(SchedulerRejected::NotFinite("control output"));
+        }
+        let m = match self.serving {
+            Some(m) if m.update_index == out.update_index => m,
+            other => {
+                return Err(SchedulerRejected::UnexpectedControl {
+                    expected: other.map(|m| m.update_index),
+                    got: out.update_index,
+                })
+            }
+        };
+        let ctx = out.validate().map_err(|e| match e {
+            ControlOutputError::NotFinite => SchedulerRejected::NotFinite("control output"),
+            ControlOutputError::BadPhase(code) => SchedulerRejected::BadPhase(code),
+            other => SchedulerRejected::InvalidControl(other),
+        })?;
+        if ctx.reference_epoch > m.sample_time_ns {
+            return Err(SchedulerRejected::EpochAfterUpdate {
+                index: out.update_index,
+                epoch: ctx.reference_epoch,
+                t_k: m.sample_time_ns,
+            });
+        }
+        Ok((m, ctx))
     }
 
     /// True when the last command sent ends the run (its `t_next` is the horizon).
@@ -243,5 +367,83 @@ mod tests {
         bad_phase.phase = 7;
         assert_eq!(sch.on_control(&bad_phase), Err(SchedulerRejected::BadPhase(7)));
         assert!(sch.on_control(&output_for(&s, &wake)).is_ok());
+    }
+
+    #[test]
+    fn every_rejection_is_counted_and_changes_nothing() {
+        let s = spec();
+        let mut sch = SchedulerLogic::new(s.clone());
+        assert_eq!(sch.rejected(), 0);
+        assert!(sch.accept_plan(2, s.plan.clone()).unwrap().is_none());
+        assert_eq!(
+            sch.accept_plan(2, s.plan.clone()),
+            Err(SchedulerRejected::StalePlan { current: 2, got: 2 })
+        );
+        assert!(sch.on_plan(1, s.plan.clone()).is_none());
+        assert_eq!((sch.rejected(), sch.plan_version()), (2, Some(2)));
+        // Sampled before run time 0, and after the horizon.
+        assert!(matches!(
+            sch.on_measurement(&measurement(0, -1)),
+            Err(SchedulerRejected::BadSampleTime { .. })
+        ));
+        assert!(matches!(
+            sch.on_measurement(&measurement(0, s.trigger.horizon + 1)),
+            Err(SchedulerRejected::BadSampleTime { .. })
+        ));
+        let wake = sch.on_measurement(&measurement(0, 0)).unwrap().unwrap();
+        let good = output_for(&s, &wake);
+        let mut nan_v = good;
+        nan_v.lyapunov = f64::NAN;
+        let mut flag = good;
+        flag.has_switch = 2;
+        let mut epoch = good;
+        epoch.reference_epoch_ns = 5;
+        let mut future = good;
+        (future.has_switch, future.switch_time_ns, future.reference_epoch_ns) = (1, 5, 5);
+        assert_eq!(
+            sch.on_control(&nan_v),
+            Err(SchedulerRejected::NotFinite("control output"))
+        );
+        assert!(matches!(
+            sch.on_control(&flag),
+            Err(SchedulerRejected::InvalidControl(ControlOutputError::BadFlag { .. }))
+        ));
+        assert!(matches!(
+            sch.on_control(&epoch),
+            Err(SchedulerRejected::InvalidControl(ControlOutputError::BadEpoch { .. }))
+        ));
+        assert!(matches!(
+            sch.on_control(&future),
+            Err(SchedulerRejected::EpochAfterUpdate { epoch: 5, t_k: 0, .. })
+        ));
+        assert_eq!(sch.rejected(), 8);
+        let (_, cmd) = sch.on_control(&good).unwrap();
+        // The next measurement must not be sampled before the commanded instant.
+        assert!(matches!(
+            sch.on_measurement(&measurement(1, cmd.t_next_ns - 1)),
+            Err(SchedulerRejected::BadSampleTime { .. })
+        ));
+        assert!(sch.on_measurement(&measurement(1, cmd.t_next_ns)).unwrap().is_some());
+        assert_eq!(sch.rejected(), 9);
+    }
+
+    #[test]
+    fn nothing_is_accepted_after_the_last_command() {
+        let s = stc_core::preset("paper-reach")
+            .unwrap()
+            .with_trigger("periodic:80")
+            .unwrap()
+            .compile()
+            .unwrap();
+        let mut sch = SchedulerLogic::new(s.clone());
+        sch.on_plan(1, s.plan.clone());
+        let wake = sch.on_measurement(&measurement(0, 0)).unwrap().unwrap();
+        let (_, cmd) = sch.on_control(&output_for(&s, &wake)).unwrap();
+        assert!(sch.is_last(&cmd));
+        assert_eq!(
+            sch.on_measurement(&measurement(1, s.trigger.horizon)),
+            Err(SchedulerRejected::RunOver(1))
+        );
+        assert_eq!(sch.rejected(), 1);
     }
 }
