@@ -416,3 +416,50 @@ fn two_runs_at_the_same_time_do_not_interfere() {
         assert_eq!(run["d_rms_m"], sim["d_rms_m"]);
     }
 }
+
+/// Width and height of a PNG, from its IHDR chunk.
+fn png_size(bytes: &[u8]) -> (u32, u32) {
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "not a PNG");
+    let be = |i: usize| u32::from_be_bytes(bytes[i..i + 4].try_into().unwrap());
+    (be(16), be(20))
+}
+
+#[test]
+fn figures_come_out_of_a_recorded_trace() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    json(&output(&[
+        "run",
+        "--preset",
+        "paper-reach",
+        "--out",
+        &out.to_string_lossy(),
+        "--json",
+    ]));
+    let figures = dir.path().join("figures");
+    let o = output(&[
+        "plot",
+        "--trace",
+        &out.join("trace.mcap").to_string_lossy(),
+        "--out",
+        &figures.to_string_lossy(),
+        "--format",
+        "png",
+        "--width",
+        "800",
+        "--height",
+        "600",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let files: Vec<String> = String::from_utf8(o.stdout)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    assert_eq!(files.len(), 5, "{files:?}");
+    for f in files {
+        let bytes = std::fs::read(&f).unwrap();
+        assert!(bytes.len() > 5_000, "{f} is nearly empty");
+        assert_eq!(png_size(&bytes), (800, 600), "{f}");
+    }
+}

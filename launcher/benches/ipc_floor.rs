@@ -7,7 +7,9 @@
 //!   controller → scheduler → plant: `Measurement`, `Wake`, `ControlOutput`, `Command`), each
 //!   role a separate process (this binary re-executed with `--role`), woken by the project's
 //!   `stc_runtime::Reactor` over listeners, on the project's topics and QoS — once bare and
-//!   once with a passive monitor process subscribed to all four topics, as in the system;
+//!   once with a passive monitor process subscribed, as in the system, to the three of them
+//!   that the system's monitor reads (`Measurement`, `ControlOutput`, `Command`) and woken by
+//!   each of their messages;
 //!   (b) the five-process pipeline, `stc run --preset paper-track --trigger periodic:0.001`
 //!   (80 000 updates), timed by the plant's opt-in publish instants. Both are measured the
 //!   same way: the interval between consecutive measurement publishes at the plant. Each is
@@ -210,9 +212,15 @@ fn ring(pin: Option<usize>, monitor: bool) -> Result<Measured> {
     let mut children: Vec<(String, Child)> = Vec::new();
     for role in &roles {
         let mut cmd = Command::new(&exe);
-        cmd.args(["--role", role, &run_id, &UPDATES.to_string(), if monitor { "1" } else { "0" }])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped());
+        cmd.args([
+            "--role",
+            role,
+            &run_id,
+            &UPDATES.to_string(),
+            if monitor { "1" } else { "0" },
+        ])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped());
         if let Some(cpu) = pin {
             pin_to_cpu(&mut cmd, cpu);
         }
@@ -224,7 +232,10 @@ fn ring(pin: Option<usize>, monitor: bool) -> Result<Measured> {
         let mut out = BufReader::new(child.stdout.take().expect("piped"));
         let mut line = String::new();
         out.read_line(&mut line)?;
-        ensure!(line.trim() == "ready", "ring process {role} did not come up: {line:?}");
+        ensure!(
+            line.trim() == "ready",
+            "ring process {role} did not come up: {line:?}"
+        );
         readers.push((role.clone(), out));
         stdins.push(child.stdin.take().expect("piped"));
     }
@@ -259,9 +270,16 @@ fn ring(pin: Option<usize>, monitor: bool) -> Result<Measured> {
 fn pipeline(work: &Path, pin: Option<usize>, rep: usize) -> Result<Measured> {
     let out = work.join(format!("pipeline-{}-{rep}", pin_label(pin).replace(' ', "")));
     let mut cmd = stc();
-    cmd.args(["run", "--preset", "paper-track", "--trigger", "periodic:0.001", "--out"])
-        .arg(&out)
-        .env(PUBLISH_TIMES_ENV, "1");
+    cmd.args([
+        "run",
+        "--preset",
+        "paper-track",
+        "--trigger",
+        "periodic:0.001",
+        "--out",
+    ])
+    .arg(&out)
+    .env(PUBLISH_TIMES_ENV, "1");
     match pin {
         Some(cpu) => cmd.args(["--cpu", &cpu.to_string()]),
         None => cmd.arg("--no-pin"),
@@ -269,7 +287,11 @@ fn pipeline(work: &Path, pin: Option<usize>, rep: usize) -> Result<Measured> {
     let wall_s = run_quiet(cmd)?;
     let text = std::fs::read_to_string(out.join(PUBLISH_TIMES_FILE)).context("reading publish times")?;
     let times: Vec<u64> = text.lines().map(str::parse).collect::<Result<_, _>>()?;
-    ensure!(times.len() as u64 == UPDATES, "expected {UPDATES} publishes, got {}", times.len());
+    ensure!(
+        times.len() as u64 == UPDATES,
+        "expected {UPDATES} publishes, got {}",
+        times.len()
+    );
     let _ = std::fs::remove_dir_all(&out);
     Ok(measured(&times, wall_s))
 }
@@ -299,7 +321,13 @@ fn whole_runs(work: &Path) -> Result<()> {
         ),
         (
             "paper-track, periodic:0.001, --no-pin",
-            vec!["--preset", "paper-track", "--trigger", "periodic:0.001", "--no-pin"],
+            vec![
+                "--preset",
+                "paper-track",
+                "--trigger",
+                "periodic:0.001",
+                "--no-pin",
+            ],
         ),
     ];
     let mut walls: Vec<Vec<f64>> = vec![Vec::new(); cases.len()];
@@ -410,7 +438,9 @@ fn run_quiet(mut cmd: Command) -> Result<f64> {
 
 fn summary_u64(out: &Path, key: &str) -> Result<u64> {
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
-    v[key].as_u64().with_context(|| format!("summary.json has no {key}"))
+    v[key]
+        .as_u64()
+        .with_context(|| format!("summary.json has no {key}"))
 }
 
 fn tempdir() -> Result<PathBuf> {
@@ -489,7 +519,10 @@ mod role {
         };
         let n: u64 = updates.parse()?;
         let passive = usize::from(monitor == "1");
-        let rt = Runtime::new(&format!("bench-{role}-{run_id}"), Namespace::new(run_id.clone(), 0)?)?;
+        let rt = Runtime::new(
+            &format!("bench-{role}-{run_id}"),
+            Namespace::new(run_id.clone(), 0)?,
+        )?;
         match role.as_str() {
             "plant" => plant(&rt, n, passive),
             "scheduler" => scheduler(&rt, n, passive),
@@ -523,7 +556,10 @@ mod role {
         let mut commands = rt.subscriber::<CommandMsg>()?;
         let mut reactor = Reactor::new()?;
         reactor.attach(&commands)?;
-        check(rt.wait_for_subscribers(&uplink, 1 + passive, CONNECT_TIMEOUT)?, "uplink")?;
+        check(
+            rt.wait_for_subscribers(&uplink, 1 + passive, CONNECT_TIMEOUT)?,
+            "uplink",
+        )?;
         check(rt.wait_for_publishers(&commands, 1, CONNECT_TIMEOUT)?, "downlink")?;
         ready()?;
         let mut go = String::new();
@@ -567,10 +603,16 @@ mod role {
         let mut reactor = Reactor::new()?;
         let m_key = reactor.attach(&uplink)?;
         let o_key = reactor.attach(&outputs)?;
-        check(rt.wait_for_subscribers(&wake, 1 + passive, CONNECT_TIMEOUT)?, "wake")?;
-        check(rt.wait_for_subscribers(&downlink, 1 + passive, CONNECT_TIMEOUT)?, "downlink")?;
+        check(rt.wait_for_subscribers(&wake, 1, CONNECT_TIMEOUT)?, "wake")?;
+        check(
+            rt.wait_for_subscribers(&downlink, 1 + passive, CONNECT_TIMEOUT)?,
+            "downlink",
+        )?;
         check(rt.wait_for_publishers(&uplink, 1, CONNECT_TIMEOUT)?, "uplink")?;
-        check(rt.wait_for_publishers(&outputs, 1, CONNECT_TIMEOUT)?, "control output")?;
+        check(
+            rt.wait_for_publishers(&outputs, 1, CONNECT_TIMEOUT)?,
+            "control output",
+        )?;
         ready()?;
         let (mut ms, mut os) = (Vec::new(), Vec::new());
         let mut sent = 0;
@@ -618,7 +660,10 @@ mod role {
         let mut outputs = rt.publisher::<ControlOutput>()?;
         let mut reactor = Reactor::new()?;
         reactor.attach(&wakes)?;
-        check(rt.wait_for_subscribers(&outputs, 1 + passive, CONNECT_TIMEOUT)?, "control output")?;
+        check(
+            rt.wait_for_subscribers(&outputs, 1 + passive, CONNECT_TIMEOUT)?,
+            "control output",
+        )?;
         check(rt.wait_for_publishers(&wakes, 1, CONNECT_TIMEOUT)?, "wake")?;
         ready()?;
         let mut inbox = Vec::new();
@@ -645,17 +690,17 @@ mod role {
 
     fn monitor_role(rt: &Runtime, n: u64) -> Result<()> {
         let mut uplink = rt.subscriber::<Measurement>()?;
-        let mut wakes = rt.subscriber::<Wake>()?;
         let mut outputs = rt.subscriber::<ControlOutput>()?;
         let mut downlink = rt.subscriber::<CommandMsg>()?;
         let mut reactor = Reactor::new()?;
         reactor.attach(&uplink)?;
-        reactor.attach(&wakes)?;
         reactor.attach(&outputs)?;
         reactor.attach(&downlink)?;
         check(rt.wait_for_publishers(&uplink, 1, CONNECT_TIMEOUT)?, "uplink")?;
-        check(rt.wait_for_publishers(&wakes, 1, CONNECT_TIMEOUT)?, "wake")?;
-        check(rt.wait_for_publishers(&outputs, 1, CONNECT_TIMEOUT)?, "control output")?;
+        check(
+            rt.wait_for_publishers(&outputs, 1, CONNECT_TIMEOUT)?,
+            "control output",
+        )?;
         check(rt.wait_for_publishers(&downlink, 1, CONNECT_TIMEOUT)?, "downlink")?;
         ready()?;
         let mut seen = 0u64;
@@ -665,7 +710,6 @@ mod role {
                 bail!("terminated");
             }
             uplink.drain(|m| seen = seen.wrapping_add(m.update_index))?;
-            wakes.drain(|w| seen = seen.wrapping_add(w.update_index))?;
             outputs.drain(|o| seen = seen.wrapping_add(o.update_index))?;
             commands += downlink.drain(|c| seen = seen.wrapping_add(c.update_index))? as u64;
         }

@@ -233,20 +233,22 @@ where
 
 /// `stc plot`: the paper's figures of one run, as PNG and/or SVG in `--out`.
 pub fn run_plot(args: &PlotArgs) -> Result<(), CommandError> {
-    if let Some(trace) = &args.trace {
-        return Err(input(format!(
-            "--trace {}: plotting recorded traces is not supported yet (the MCAP reader of \
-             stc-trace is not wired in); use --preset NAME [--trigger RULE] or --scenario FILE",
-            trace.display()
-        )));
-    }
     if !(200..=8000).contains(&args.width) || !(200..=8000).contains(&args.height) {
         return Err(input(format!(
             "--width and --height must be between 200 and 8000 px (got {}x{})",
             args.width, args.height
         )));
     }
-    let (scenario, spec) = args.scenario.load_spec()?;
+    if let Some(trace) = &args.trace {
+        if !trace.is_file() {
+            return Err(input(format!("--trace {}: no such file", trace.display())));
+        }
+    }
+    // Bad input is refused before anything is read or simulated.
+    let loaded = match &args.trace {
+        Some(_) => None,
+        None => Some(args.scenario.load_spec()?),
+    };
     std::fs::create_dir_all(&args.out).map_err(|e| {
         input(format!(
             "--out {}: cannot create the folder: {e}",
@@ -258,7 +260,19 @@ pub fn run_plot(args: &PlotArgs) -> Result<(), CommandError> {
         .map_err(|e| input(format!("--out {}: cannot write there: {e}", args.out.display())))?;
     let _ = std::fs::remove_file(&probe);
 
-    let data = traced_plot_data(&spec).map_err(CommandError::Runtime)?;
+    let (scenario, spec, data) = match (&args.trace, loaded) {
+        (Some(trace), _) => {
+            let (scenario, data) =
+                crate::trace_plot::plot_data_from_trace(trace).map_err(CommandError::Runtime)?;
+            let spec = scenario.compile()?;
+            (scenario, spec, data)
+        }
+        (None, Some((scenario, spec))) => {
+            let data = traced_plot_data(&spec).map_err(CommandError::Runtime)?;
+            (scenario, spec, data)
+        }
+        (None, None) => unreachable!("a scenario is loaded whenever there is no trace"),
+    };
     let baseline = if matches!(spec.trigger.rule, stc_core::Rule::Continuous) {
         None
     } else {
@@ -389,14 +403,11 @@ mod tests {
     }
 
     #[test]
-    fn plot_refuses_traces_for_now_and_bad_sizes() {
+    fn plot_refuses_missing_traces_and_bad_sizes() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().to_str().unwrap();
         for (line, needle) in [
-            (
-                vec!["plot", "--trace", "x.mcap", "--out", out],
-                "not supported yet",
-            ),
+            (vec!["plot", "--trace", "x.mcap", "--out", out], "no such file"),
             (
                 vec!["plot", "--preset", "paper-reach", "--width", "10", "--out", out],
                 "--width",

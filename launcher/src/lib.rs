@@ -11,6 +11,7 @@ pub mod input;
 pub mod run;
 pub mod services_cli;
 pub mod supervise;
+pub mod trace_plot;
 pub mod via_ipc;
 
 pub use stc_core;
