@@ -71,6 +71,13 @@ const STOP_GRACE: Duration = Duration::from_millis(500);
 /// Validates everything the user gave before any process starts.
 fn prepare(args: &RunArgs) -> Result<(stc_core::Scenario, PathBuf), CommandError> {
     let (scenario, _spec) = args.scenario.load_spec()?;
+    if scenario.channel.is_some() {
+        return Err(CommandError::Input(
+            "the scenario has a [channel] section: the emulated delayed, lossy channel runs in \
+             `stc simulate` only; the five-process system does not emulate it yet"
+                .to_string(),
+        ));
+    }
     args.pinned_cpu()?;
     if !(args.speed.is_finite() && args.speed > 0.0) {
         return Err(CommandError::Input(format!(

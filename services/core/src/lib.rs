@@ -8,6 +8,7 @@
 //!
 //! The services, the experiments and the benchmarks all call this crate; none re-implements it.
 
+pub mod channel;
 pub mod kinematics;
 pub mod laws;
 pub mod metrics;

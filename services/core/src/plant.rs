@@ -42,6 +42,9 @@ impl IdealPlant {
     /// Every pose, sampled or final, is computed directly from the pose at the start of the
     /// interval, so no error accumulates within an interval.
     pub fn hold(&mut self, u: Velocity, until: Nanos, grid: Nanos, samples: &mut Vec<PoseSample>) {
+        if until <= self.t {
+            return;
+        }
         let start = self.pose;
         let t0 = self.t;
         let (sin0, cos0) = start.theta.sin_cos();

@@ -88,6 +88,33 @@ pub struct RunReport {
     pub zeno_guard_acts: u64,
     /// Times the heartbeat (maximum inter-update time) acted.
     pub heartbeat_acts: u64,
+    /// What the emulated wireless channel did, when the scenario has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channel: Option<ChannelStats>,
+}
+
+/// Transmissions over an emulated channel (`[channel]` scenarios).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ChannelStats {
+    /// Measurements sent, retransmissions and duplicates included.
+    pub uplink_transmissions: u64,
+    /// Commands sent, duplicates included.
+    pub downlink_transmissions: u64,
+    /// Measurements lost.
+    pub uplink_lost: u64,
+    /// Commands lost.
+    pub downlink_lost: u64,
+    /// Messages delivered twice (each copy is an access; the receiver discards the second).
+    pub duplicates: u64,
+    /// Measurements re-sent by the robot after hearing nothing for the retransmit timeout.
+    pub retransmissions: u64,
+}
+
+impl ChannelStats {
+    /// Every access to the channel: uplink plus downlink transmissions.
+    pub fn accesses(&self) -> u64 {
+        self.uplink_transmissions + self.downlink_transmissions
+    }
 }
 
 /// Collects updates and ground truth during a run and produces the [`RunReport`].
@@ -98,6 +125,7 @@ pub struct RunRecorder {
     horizon: Nanos,
     updates: Vec<UpdateRecord>,
     metrics: DistanceMetrics,
+    channel: Option<ChannelStats>,
 }
 
 impl RunRecorder {
@@ -109,7 +137,13 @@ impl RunRecorder {
             horizon,
             updates: Vec::new(),
             metrics: DistanceMetrics::default(),
+            channel: None,
         }
+    }
+
+    /// Records what the emulated channel did.
+    pub fn set_channel_stats(&mut self, stats: ChannelStats) {
+        self.channel = Some(stats);
     }
 
     /// Records one update.
@@ -172,6 +206,7 @@ impl RunRecorder {
                 .count() as u64,
             zeno_guard_acts: reasons(TriggerReason::ZenoGuard),
             heartbeat_acts: reasons(TriggerReason::Heartbeat),
+            channel: self.channel,
         }
     }
 }
@@ -214,6 +249,19 @@ impl RunReport {
             "guards          arrival updates {}   zeno guard {}   heartbeat {}",
             self.arrival_updates, self.zeno_guard_acts, self.heartbeat_acts
         );
+        if let Some(c) = self.channel {
+            let _ = writeln!(
+                s,
+                "channel         {} accesses ({} up, {} down), lost {} up / {} down, {} duplicates, {} retransmissions",
+                c.accesses(),
+                c.uplink_transmissions,
+                c.downlink_transmissions,
+                c.uplink_lost,
+                c.downlink_lost,
+                c.duplicates,
+                c.retransmissions
+            );
+        }
         if self.updates <= 12 {
             let times: Vec<String> = self.update_times_s.iter().map(|t| format!("{t:.6}")).collect();
             let _ = writeln!(s, "update times    [{}] s", times.join(", "));

@@ -37,6 +37,9 @@ pub struct Scenario {
     /// Plant realism (P3-DX limits, servo lag, odometry, disturbance); ideal when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub plant: Option<crate::realism::PlantRealism>,
+    /// An emulated wireless channel (delay, loss, duplicates); a perfect one when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channel: Option<crate::channel::ChannelConfig>,
 }
 
 fn default_step() -> f64 {
@@ -249,6 +252,8 @@ pub struct RunSpec {
     pub max_updates: u64,
     /// Plant realism, if any effect is on.
     pub realism: Option<crate::realism::PlantRealism>,
+    /// The emulated channel, if any.
+    pub channel: Option<crate::channel::ChannelConfig>,
 }
 
 struct Check;
@@ -455,8 +460,50 @@ impl Scenario {
             metric_step,
             max_updates: t.max_updates,
             realism: self.plant.map(|p| p.validated()).transpose()?,
+            channel: self.channel.map(validate_channel).transpose()?,
         })
     }
+}
+
+fn validate_channel(
+    c: crate::channel::ChannelConfig,
+) -> Result<crate::channel::ChannelConfig, ScenarioError> {
+    use crate::channel::Loss;
+    let probability = |key: &str, p: f64| -> Result<(), ScenarioError> {
+        Check::finite(key, p)?;
+        if (0.0..=1.0).contains(&p) {
+            Ok(())
+        } else {
+            Err(invalid(key, format!("must be a probability in [0, 1] (got {p})")))
+        }
+    };
+    for (name, l) in [("uplink", c.uplink), ("downlink", c.downlink)] {
+        Check::non_negative(&format!("channel.{name}.delay_s"), l.delay_s)?;
+        Check::non_negative(&format!("channel.{name}.jitter_s"), l.jitter_s)?;
+        if l.delay_s + l.jitter_s > 10.0 {
+            return Err(invalid(
+                &format!("channel.{name}.delay_s"),
+                "delay plus jitter must be at most 10 s",
+            ));
+        }
+        probability(&format!("channel.{name}.duplicate_p"), l.duplicate_p)?;
+        match l.loss {
+            Loss::None => {}
+            Loss::Independent { p } => probability(&format!("channel.{name}.loss.p"), p)?,
+            Loss::GilbertElliott {
+                p_good_to_bad,
+                p_bad_to_good,
+                loss_good,
+                loss_bad,
+            } => {
+                probability(&format!("channel.{name}.loss.p_good_to_bad"), p_good_to_bad)?;
+                probability(&format!("channel.{name}.loss.p_bad_to_good"), p_bad_to_good)?;
+                probability(&format!("channel.{name}.loss.loss_good"), loss_good)?;
+                probability(&format!("channel.{name}.loss.loss_bad"), loss_bad)?;
+            }
+        }
+    }
+    Ok(c)
 }
 
 impl crate::realism::PlantRealism {
@@ -596,6 +643,7 @@ pub fn preset(name: &str) -> Result<Scenario, ScenarioError> {
         controller,
         trigger,
         plant: None,
+        channel: None,
     };
     match name {
         "paper-reach" => Ok(base(

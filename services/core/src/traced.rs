@@ -48,6 +48,9 @@ pub fn simulate_observed<O: StepObserver + ?Sized>(
     spec: &RunSpec,
     observer: &mut O,
 ) -> Result<RunReport, SimulationError> {
+    if let Some(channel) = spec.channel {
+        return simulate_over_channel(spec, channel, observer);
+    }
     let mut plant = Plant::for_spec(spec);
     let mut supervisor = Supervisor::new(spec.controller);
     let mut recorder = RunRecorder::new(&spec.name, spec.trigger.rule.label(), spec.trigger.horizon);
@@ -92,6 +95,137 @@ pub fn simulate_observed<O: StepObserver + ?Sized>(
         }
         t = prediction.next;
     }
+    Ok(recorder.finish())
+}
+
+/// The stepping loop over an emulated channel (`[channel]` scenarios).
+///
+/// Per update: the robot samples at `t_s` and sends its measurement; if it is lost, the robot
+/// keeps its command and samples again after the retransmit timeout. A delivered measurement
+/// arrives `d_up` later. With delay compensation the controller predicts the state at
+/// `t_a = arrival + d_down,max` from the measured pose under the command the robot holds,
+/// computes the law there, the scheduler predicts the next sample instant from `t_a`, and the
+/// command says to apply from `t_a` (it arrives before: `d_down ≤ d_down,max`). Without it the
+/// law uses the stale measurement and the command applies on arrival. A lost command also
+/// ends in the robot's timeout and a new measurement.
+fn simulate_over_channel<O: StepObserver + ?Sized>(
+    spec: &RunSpec,
+    channel: crate::channel::ChannelConfig,
+    observer: &mut O,
+) -> Result<RunReport, SimulationError> {
+    use crate::channel::Link;
+    use crate::kinematics::arc;
+    use crate::report::ChannelStats;
+    let horizon = spec.trigger.horizon;
+    let timeout = channel.retransmit_timeout();
+    let down_max = channel.downlink.max_delay();
+    let mut uplink = Link::new(channel.uplink, channel.seed, 0);
+    let mut downlink = Link::new(channel.downlink, channel.seed, 1);
+    let mut stats = ChannelStats::default();
+    let mut plant = Plant::for_spec(spec);
+    let mut supervisor = Supervisor::new(spec.controller);
+    let mut recorder = RunRecorder::new(&spec.name, spec.trigger.rule.label(), horizon);
+    let mut samples: Vec<PoseSample> = Vec::new();
+    let mut held = Velocity::ZERO;
+    let mut metric_ctx = supervisor.context();
+    // Holds the robot's current command until `until`, recording the ground truth.
+    let mut advance = |plant: &mut Plant, recorder: &mut RunRecorder, observer: &mut O, ctx, u, until| {
+        samples.clear();
+        plant.hold(u, until, spec.metric_step, &mut samples);
+        recorder.record_ground_truth(&spec.plan, ctx, &samples);
+        observer.on_interval(spec, ctx, u, &samples);
+    };
+    let mut t_s: Nanos = 0;
+    loop {
+        if recorder.updates().len() as u64 >= spec.max_updates {
+            return Err(SimulationError::TooManyUpdates {
+                limit: spec.max_updates,
+                at_s: crate::time::to_seconds(t_s),
+            });
+        }
+        let measured = plant.measured();
+        let up = uplink.transmit();
+        stats.uplink_transmissions += 1 + up.duplicated as u64;
+        stats.duplicates += up.duplicated as u64;
+        let retry = (t_s + timeout).min(horizon);
+        if !up.delivered {
+            stats.uplink_lost += 1;
+            advance(&mut plant, &mut recorder, observer, metric_ctx, held, retry);
+            if retry >= horizon {
+                break;
+            }
+            stats.retransmissions += 1;
+            t_s = retry;
+            continue;
+        }
+        let arrival = t_s + up.delay;
+        let (t_decide, state) = if channel.compensate_delay {
+            let t_a = arrival + down_max;
+            // No delay, nothing to predict (and the measured pose is used as it is, unwrapped).
+            let predicted = if t_a == t_s {
+                measured
+            } else {
+                arc(measured, held, crate::time::to_seconds(t_a - t_s))
+            };
+            (t_a, predicted)
+        } else {
+            (t_s, measured)
+        };
+        if t_decide >= horizon {
+            advance(&mut plant, &mut recorder, observer, metric_ctx, held, horizon);
+            break;
+        }
+        let decision = supervisor.decide(t_decide, state, &spec.plan);
+        let prediction = predict_next(
+            &spec.trigger,
+            &spec.controller,
+            &spec.plan,
+            decision.context,
+            t_decide,
+            state,
+            decision.u,
+        );
+        let record = UpdateRecord {
+            t: t_s,
+            phase: decision.phase,
+            u: decision.u,
+            lyapunov: decision.lyapunov,
+            lyapunov_rate: decision.lyapunov_rate,
+            next: prediction.next,
+            reason: prediction.reason,
+            switch_time: decision.switch_time,
+        };
+        observer.on_update(spec, measured, &decision, &record);
+        recorder.record_update(record);
+        metric_ctx = decision.context;
+        let down = downlink.transmit();
+        stats.downlink_transmissions += 1 + down.duplicated as u64;
+        stats.duplicates += down.duplicated as u64;
+        if !down.delivered {
+            stats.downlink_lost += 1;
+            advance(&mut plant, &mut recorder, observer, metric_ctx, held, retry);
+            if retry >= horizon {
+                break;
+            }
+            stats.retransmissions += 1;
+            t_s = retry;
+            continue;
+        }
+        let t_apply = if channel.compensate_delay {
+            t_decide
+        } else {
+            (arrival + down.delay).min(horizon)
+        };
+        advance(&mut plant, &mut recorder, observer, metric_ctx, held, t_apply);
+        held = decision.u;
+        let t_next = prediction.next.max(t_apply);
+        advance(&mut plant, &mut recorder, observer, metric_ctx, held, t_next);
+        if t_next >= horizon {
+            break;
+        }
+        t_s = t_next;
+    }
+    recorder.set_channel_stats(stats);
     Ok(recorder.finish())
 }
 
