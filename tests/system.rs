@@ -463,3 +463,48 @@ fn figures_come_out_of_a_recorded_trace() {
         assert_eq!(png_size(&bytes), (800, 600), "{f}");
     }
 }
+
+#[test]
+fn a_silent_remote_centre_makes_the_plant_stop_the_robot() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut text = String::from_utf8(output(&["presets", "--show", "paper-reach"]).stdout).unwrap();
+    text.push_str("\n[plant]\nsafety_timeout_s = 0.3\n");
+    let scenario = dir.path().join("safety.toml");
+    std::fs::write(&scenario, text).unwrap();
+    let out = dir.path().join("run");
+    let out_s = out.to_string_lossy().to_string();
+    // paper-reach samples at 0, 7.24, 17.28 and 27.14 s: at 8× that is 0, 0.91, 2.16, 3.39 s.
+    let launcher = spawn_run(&[
+        "run",
+        "--scenario",
+        &scenario.to_string_lossy(),
+        "--clock",
+        "wall",
+        "--speed",
+        "8",
+        "--out",
+        &out_s,
+        "--json",
+    ]);
+    let services = wait_for_services(&out_s, 5);
+    let (scheduler, _) = services
+        .iter()
+        .find(|(_, c)| c.contains("service scheduler"))
+        .expect("scheduler")
+        .clone();
+    // Freeze the remote centre after the first command, past the second sample, then resume.
+    std::thread::sleep(Duration::from_millis(400));
+    unsafe {
+        libc::kill(scheduler as i32, libc::SIGSTOP);
+    }
+    std::thread::sleep(Duration::from_millis(1200));
+    unsafe {
+        libc::kill(scheduler as i32, libc::SIGCONT);
+    }
+    let o = launcher.wait_with_output().unwrap();
+    let run = json(&o);
+    assert_eq!(run["safety_stops"].as_u64().unwrap(), 1, "{run}");
+    assert_eq!(run["unaccounted_publishes"].as_u64().unwrap(), 0);
+    // The run went on after the remote centre came back.
+    assert!(run["updates"].as_u64().unwrap() >= 3, "{run}");
+}

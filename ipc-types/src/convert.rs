@@ -93,10 +93,7 @@ pub fn plan_from_wire(header: &PlanHeader, segments: &[PlanSegmentWire]) -> Resu
             velocity: Velocity::new(s.v, s.w),
         });
     }
-    let plan = Plan::new(
-        Pose::new(header.start_x, header.start_y, header.start_theta),
-        out,
-    );
+    let plan = Plan::new(Pose::new(header.start_x, header.start_y, header.start_theta), out);
     // Every segment's start pose (a knot of the plan) and the end pose must be finite.
     let mut t: i64 = 0;
     for s in plan.segments() {
@@ -231,5 +228,84 @@ impl GroundTruthHeader {
     /// True for the last ground-truth message of a run.
     pub fn final_interval(&self) -> bool {
         self.is_final != 0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn output() -> ControlOutput {
+        ControlOutput {
+            update_index: 3,
+            v: 0.1,
+            w: -0.2,
+            lyapunov: 1.0,
+            lyapunov_rate: -0.5,
+            phase: 1,
+            has_switch: 1,
+            switch_time_ns: 7,
+            reference_epoch_ns: 7,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn control_outputs_are_validated() {
+        let ctx = output().validate().unwrap();
+        assert_eq!((ctx.phase, ctx.reference_epoch), (Phase::Tracking, 7));
+        let with = |f: fn(&mut ControlOutput)| {
+            let mut o = output();
+            f(&mut o);
+            o.validate()
+        };
+        assert_eq!(
+            with(|o| o.lyapunov = f64::NAN),
+            Err(ControlOutputError::NotFinite)
+        );
+        assert_eq!(with(|o| o.phase = 7), Err(ControlOutputError::BadPhase(7)));
+        assert!(matches!(
+            with(|o| o.stopped = 2),
+            Err(ControlOutputError::BadFlag {
+                field: "stopped",
+                value: 2
+            })
+        ));
+        assert!(matches!(
+            with(|o| o.reference_epoch_ns = 8),
+            Err(ControlOutputError::BadEpoch { .. })
+        ));
+        assert!(matches!(
+            with(|o| (o.switch_time_ns, o.reference_epoch_ns) = (i64::MIN, i64::MIN)),
+            Err(ControlOutputError::BadEpoch { .. })
+        ));
+        // Before a switch the reference clock starts at 0.
+        assert!(with(|o| (o.has_switch, o.switch_time_ns, o.reference_epoch_ns) = (0, 0, 0)).is_ok());
+        assert!(matches!(
+            with(|o| (o.has_switch, o.switch_time_ns) = (0, 0)),
+            Err(ControlOutputError::BadEpoch { .. })
+        ));
+    }
+
+    #[test]
+    fn plans_whose_durations_or_path_overflow_are_refused() {
+        let header = |n| PlanHeader {
+            segment_count: n,
+            ..Default::default()
+        };
+        let seg = |duration_ns, v| PlanSegmentWire {
+            duration_ns,
+            v,
+            w: 0.0,
+        };
+        assert_eq!(
+            plan_from_wire(&header(2), &[seg(i64::MAX, 0.0), seg(1, 0.0)]),
+            Err(PlanWireError::TooLong(1))
+        );
+        assert_eq!(
+            plan_from_wire(&header(2), &[seg(1_000_000_000_000, 1e306), seg(1, 0.0)]),
+            Err(PlanWireError::PathNotFinite)
+        );
+        assert!(plan_from_wire(&header(2), &[seg(i64::MAX - 1, 0.0), seg(1, 0.0)]).is_ok());
     }
 }

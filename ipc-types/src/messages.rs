@@ -304,8 +304,31 @@ pub struct Status {
     pub published: [u64; COUNT_SLOTS],
     /// Messages this service received, indexed by [`TopicId::index`].
     pub received: [u64; COUNT_SLOTS],
+    /// Events this service counted, indexed by [`StatusEvent`].
+    pub events: [u64; StatusEvent::COUNT],
 }
 fixed_message!(Status, TopicId::Status, |_m| true);
+
+/// Events a service counts and reports in its [`Status`].
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum StatusEvent {
+    /// The plant stopped the robot: nothing came from the remote centre within its safety
+    /// timeout after a measurement.
+    SafetyStops = 0,
+    /// Messages refused as corrupt or impossible (non-finite, out of order, unknown codes).
+    Rejected = 1,
+}
+
+impl StatusEvent {
+    /// Number of event slots in [`Status::events`].
+    pub const COUNT: usize = 4;
+
+    /// Index into [`Status::events`].
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+}
 
 impl Status {
     /// The sending service, if the code is valid.

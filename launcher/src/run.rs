@@ -156,17 +156,7 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
             .arg("--speed")
             .arg(args.speed.to_string());
         if let Some(cpu) = cpu {
-            let exp = std::env::var("STC_EXP_MONITOR_CPU")
-                .ok()
-                .and_then(|v| v.parse::<usize>().ok());
-            match (service, exp) {
-                (ServiceId::Monitor | ServiceId::Trajectory, Some(m)) => {
-                    crate::supervise::pin_to_cpu(&mut cmd, m)
-                }
-                (ServiceId::Monitor | ServiceId::Trajectory, None)
-                    if std::env::var("STC_EXP_MONITOR_FREE").is_ok() => {}
-                _ => crate::supervise::pin_to_cpu(&mut cmd, cpu),
-            }
+            crate::supervise::pin_to_cpu(&mut cmd, cpu);
         }
         group.spawn(service.name(), cmd)?;
     }

@@ -85,6 +85,10 @@ pub struct PlantRealism {
     /// Seed of the noise and disturbance streams.
     #[serde(default)]
     pub seed: u64,
+    /// Wall clock only: stop the robot when no command arrives within this time after a
+    /// measurement (s). A real robot must not drive on with a stale command.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub safety_timeout_s: Option<f64>,
 }
 
 impl PlantRealism {

@@ -524,6 +524,9 @@ impl crate::realism::PlantRealism {
             Check::finite("plant.odometry.scale_error", o.scale_error)?;
             Check::finite("plant.odometry.heading_drift", o.heading_drift)?;
         }
+        if let Some(t) = self.safety_timeout_s {
+            Check::duration("plant.safety_timeout_s", t)?;
+        }
         if let Some(d) = self.disturbance {
             Check::non_negative("plant.disturbance.v_max", d.v_max)?;
             Check::non_negative("plant.disturbance.w_max", d.w_max)?;

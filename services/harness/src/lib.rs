@@ -8,7 +8,7 @@
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use iceoryx2::prelude::Node;
-use ipc_types::messages::{Header, RunCommand, RunControl, ServiceId, ServiceState, Status};
+use ipc_types::messages::{Header, RunCommand, RunControl, ServiceId, ServiceState, Status, StatusEvent};
 use ipc_types::topic::{Namespace, Svc};
 use stc_core::{RunSpec, Scenario};
 use stc_runtime::{create_node, Connectable, Counters, TopicPublisher, TopicSubscriber};
@@ -78,6 +78,8 @@ pub struct ServiceContext {
     status: TopicPublisher<Status>,
     /// The launcher's run control (attach it to the service's reactor).
     pub control: TopicSubscriber<RunControl>,
+    /// Events counted so far, reported with every status (see [`StatusEvent`]).
+    pub events: [u64; StatusEvent::COUNT],
 }
 
 impl ServiceContext {
@@ -108,6 +110,7 @@ impl ServiceContext {
             args,
             status,
             control,
+            events: [0; StatusEvent::COUNT],
         })
     }
 
@@ -140,6 +143,7 @@ impl ServiceContext {
             state: state.code(),
             published: self.counters.published(),
             received: self.counters.received(),
+            events: self.events,
         };
         self.status.publish(status)?;
         Ok(())

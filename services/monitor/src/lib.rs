@@ -64,6 +64,8 @@ pub struct PublisherCounts {
     pub uplink: Option<u64>,
     /// Commands the scheduler published (downlink).
     pub downlink: Option<u64>,
+    /// Times the plant stopped the robot for hearing nothing within its safety timeout.
+    pub safety_stops: Option<u64>,
 }
 
 /// The channel accounting of a run.
@@ -88,6 +90,9 @@ pub struct ChannelAccounting {
     pub uplink_published_by_plant: Option<u64>,
     /// Scheduler's own count of commands published, if reported.
     pub downlink_published_by_scheduler: Option<u64>,
+    /// Times the plant stopped the robot for hearing nothing from the remote centre within
+    /// its safety timeout (wall clock; as the plant reported it).
+    pub safety_stops: u64,
 }
 
 /// How late measurements were taken against the instants their commands scheduled
@@ -286,18 +291,14 @@ impl MonitorLogic {
         t_k: Nanos,
         t_next: Option<Nanos>,
     ) -> Result<(), MonitorRejected> {
-        let bad = |detail: String| {
-            Err(MonitorRejected::BadTimes {
-                topic,
-                index,
-                detail,
-            })
-        };
+        let bad = |detail: String| Err(MonitorRejected::BadTimes { topic, index, detail });
         if t_k < earliest {
             return bad(format!("t = {t_k} ns is before {earliest} ns"));
         }
         match t_next {
-            None if t_k > self.horizon => bad(format!("t = {t_k} ns is after the horizon {} ns", self.horizon)),
+            None if t_k > self.horizon => {
+                bad(format!("t = {t_k} ns is after the horizon {} ns", self.horizon))
+            }
             Some(next) if next <= t_k || next > self.horizon => bad(format!(
                 "t_next = {next} ns is not in (t_k = {t_k}, horizon = {}] ns",
                 self.horizon
@@ -343,7 +344,11 @@ impl MonitorLogic {
         let e = self.measurements_seen;
         Self::expect_index("measurement", e, m.update_index)?;
         // Strictly after the previous sample: two updates never share an instant.
-        let earliest = if m.update_index == 0 { 0 } else { e.earliest.saturating_add(1) };
+        let earliest = if m.update_index == 0 {
+            0
+        } else {
+            e.earliest.saturating_add(1)
+        };
         self.check_times("measurement", m.update_index, earliest, m.sample_time_ns, None)
     }
 
@@ -447,7 +452,13 @@ impl MonitorLogic {
         }
         let e = self.predictions_seen;
         Self::expect_index("prediction", e, p.update_index)?;
-        self.check_times("prediction", p.update_index, e.earliest, p.t_k_ns, Some(p.t_next_ns))
+        self.check_times(
+            "prediction",
+            p.update_index,
+            e.earliest,
+            p.t_k_ns,
+            Some(p.t_next_ns),
+        )
     }
 
     /// Ground truth of one interval; recorded only if valid ([`try_on_ground_truth`]).
@@ -480,7 +491,11 @@ impl MonitorLogic {
         Ok(())
     }
 
-    fn check_ground_truth(&self, h: &GroundTruthHeader, samples: &[PoseSampleWire]) -> Result<(), MonitorRejected> {
+    fn check_ground_truth(
+        &self,
+        h: &GroundTruthHeader,
+        samples: &[PoseSampleWire],
+    ) -> Result<(), MonitorRejected> {
         const TOPIC: &str = "ground truth";
         if !samples.iter().all(PoseSampleWire::is_finite) {
             return Err(MonitorRejected::NotFinite(TOPIC));
@@ -513,7 +528,10 @@ impl MonitorLogic {
         let mut after = start.checked_sub(1);
         for s in samples {
             if after.is_some_and(|a| s.t_ns <= a) || s.t_ns < start || s.t_ns >= end {
-                return bad(format!("sample at {} ns out of order or outside [{start}, {end})", s.t_ns));
+                return bad(format!(
+                    "sample at {} ns out of order or outside [{start}, {end})",
+                    s.t_ns
+                ));
             }
             after = Some(s.t_ns);
         }
@@ -631,6 +649,7 @@ impl MonitorLogic {
                 unaccounted_publishes: unaccounted,
                 uplink_published_by_plant: publishers.uplink,
                 downlink_published_by_scheduler: publishers.downlink,
+                safety_stops: publishers.safety_stops.unwrap_or(0),
             },
             lateness: (clock == "wall").then(|| self.lateness()).flatten(),
         }
@@ -722,21 +741,31 @@ mod tests {
         nan_v.lyapunov = f64::NAN;
         let mut phase = control(0);
         phase.phase = 7;
-        assert_eq!(m.try_on_control(&nan_v), Err(MonitorRejected::InvalidControl {
-            index: 0,
-            error: ControlOutputError::NotFinite
-        }));
+        assert_eq!(
+            m.try_on_control(&nan_v),
+            Err(MonitorRejected::InvalidControl {
+                index: 0,
+                error: ControlOutputError::NotFinite
+            })
+        );
         assert!(m.try_on_control(&phase).is_err());
         assert!(m.try_on_control(&control(1)).is_err());
         m.try_on_control(&control(0)).unwrap();
         // A duplicate of an output already received.
         assert!(matches!(
             m.try_on_control(&control(0)),
-            Err(MonitorRejected::UnexpectedUpdate { expected: 1, got: 0, .. })
+            Err(MonitorRejected::UnexpectedUpdate {
+                expected: 1,
+                got: 0,
+                ..
+            })
         ));
         let mut reason = prediction(0, 0, 1_000);
         reason.reason = 99;
-        assert_eq!(m.try_on_prediction(&reason), Err(MonitorRejected::BadReason { index: 0, code: 99 }));
+        assert_eq!(
+            m.try_on_prediction(&reason),
+            Err(MonitorRejected::BadReason { index: 0, code: 99 })
+        );
         assert!(m.try_on_prediction(&prediction(0, 0, 0)).is_err());
         assert!(m.try_on_prediction(&prediction(0, -5, 1_000)).is_err());
         assert!(m.try_on_prediction(&prediction(0, 0, horizon + 1)).is_err());
@@ -752,12 +781,23 @@ mod tests {
             m.try_on_ground_truth(&truth(0, 0, 1_000, 0), &[nan_sample]),
             Err(MonitorRejected::NotFinite("ground truth"))
         );
-        assert!(m.try_on_ground_truth(&truth(0, 0, 1_000, 7), &[sample(0)]).is_err());
-        assert!(m.try_on_ground_truth(&truth(0, 0, 1_000, 1), &[sample(0)]).is_err());
-        assert!(m.try_on_ground_truth(&truth(0, 0, 1_000, 0), &[sample(500), sample(500)]).is_err());
-        assert!(m.try_on_ground_truth(&truth(0, 0, 1_000, 0), &[sample(1_000)]).is_err());
-        m.try_on_ground_truth(&truth(0, 0, 1_000, 0), &[sample(0), sample(500)]).unwrap();
-        assert!(m.try_on_ground_truth(&truth(0, 0, 1_000, 0), &[sample(0)]).is_err());
+        assert!(m
+            .try_on_ground_truth(&truth(0, 0, 1_000, 7), &[sample(0)])
+            .is_err());
+        assert!(m
+            .try_on_ground_truth(&truth(0, 0, 1_000, 1), &[sample(0)])
+            .is_err());
+        assert!(m
+            .try_on_ground_truth(&truth(0, 0, 1_000, 0), &[sample(500), sample(500)])
+            .is_err());
+        assert!(m
+            .try_on_ground_truth(&truth(0, 0, 1_000, 0), &[sample(1_000)])
+            .is_err());
+        m.try_on_ground_truth(&truth(0, 0, 1_000, 0), &[sample(0), sample(500)])
+            .unwrap();
+        assert!(m
+            .try_on_ground_truth(&truth(0, 0, 1_000, 0), &[sample(0)])
+            .is_err());
         // Measurements and commands: still channel accesses, content refused.
         let mut nan_m = Measurement::default();
         nan_m.header.seq = 1;

@@ -88,6 +88,7 @@ pub fn summary_of(trace: &Trace) -> Result<SystemSummary> {
     let publishers = PublisherCounts {
         uplink: claim("uplink_published_by_plant"),
         downlink: claim("downlink_published_by_scheduler"),
+        safety_stops: claim("safety_stops"),
     };
     Ok(logic.summary(&run.clock, publishers))
 }

@@ -6,20 +6,32 @@ use anyhow::{Context, Result};
 use ipc_types::convert::plan_from_wire;
 use ipc_types::messages::{
     Command, ControlOutput, GroundTruthHeader, Measurement, PlanHeader, PlanSegmentWire, PoseSampleWire,
-    PredictionMsg, RunCommand, ServiceId, ServiceState, Status,
+    PredictionMsg, RunCommand, ServiceId, ServiceState, Status, StatusEvent,
 };
 use ipc_types::topic::TopicId;
 use stc_harness::stc_runtime::{Reactor, SliceSubscriber, TopicSubscriber, Wake};
-use stc_harness::{ServiceArgs, ServiceContext};
+use stc_harness::{ClockMode, ServiceArgs, ServiceContext};
 use stc_trace::{ChannelLoadRecord, GroundTruthRecord, PoseInFrame, RunInfo};
 use stc_trace::{Record, TraceWriter};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+// Declared here rather than in lib.rs: it is an implementation detail of this service loop.
+#[path = "trace_thread.rs"]
+mod trace_thread;
+use trace_thread::TraceThread;
+
 /// Robot and reference poses go to the trace every this many metric samples (10 ms at 1 ms).
 const POSE_DECIMATION: i64 = 10;
+/// The monitor's nice value in sim mode (the lowest priority of the normal scheduler).
+const MONITOR_NICE: i32 = 19;
 /// Longest time the open trace chunk stays in memory only.
 const FLUSH_PERIOD: Duration = Duration::from_secs(1);
+/// Longest wait without a wake-up: then the monitor clears a possibly lost wake-up of the
+/// ground truth or status topic (`Reactor::consume`) and drains every topic, so a lost
+/// wake-up (rare: about once in 10⁵–10⁶ updates) delays the monitor by this much at most.
+/// Otherwise an idle wake-up costs ~10 µs: 0.1 % of a core.
+const LOST_WAKEUP_WATCHDOG: Duration = Duration::from_millis(10);
 /// How long to wait for messages the publishers say they sent before declaring them lost.
 const ACCOUNTING_GRACE: Duration = Duration::from_millis(500);
 
@@ -35,19 +47,21 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     let mut truth =
         SliceSubscriber::<GroundTruthHeader, PoseSampleWire>::open(&ctx.node, &ctx.ns, c.clone())?;
     let mut statuses = TopicSubscriber::<Status>::open(&ctx.node, &ctx.ns, c)?;
+    // The monitor is passive: it wakes once per update, when the plant publishes the
+    // interval's ground truth — the last message of an update, after its measurement, control
+    // output, prediction and command — and then drains every topic. The four per-update
+    // topics are therefore not attached: iceoryx2 sends a wake-up datagram to a listener only
+    // once its previous notification has been consumed, so a listener that is never waited on
+    // costs its publisher one atomic operation per notify instead of a system call, and the
+    // monitor one wake-up per update instead of five (BENCHMARKS.md). Their buffers (256)
+    // cannot fill between two ground-truth messages. Plans, statuses and run control stay
+    // attached. A lost wake-up of the ground truth (see `Reactor::consume`) is caught by the
+    // LOST_WAKEUP_WATCHDOG timeout.
     let mut reactor = Reactor::new()?;
-    for a in [
-        reactor.attach(&uplink),
-        reactor.attach(&downlink),
-        reactor.attach(&outputs),
-        reactor.attach(&predictions),
-        reactor.attach(&plans),
-        reactor.attach(&truth),
-        reactor.attach(&statuses),
-        reactor.attach(&ctx.control),
-    ] {
-        a?;
-    }
+    let truth_key = reactor.attach(&truth)?;
+    let status_key = reactor.attach(&statuses)?;
+    reactor.attach(&plans)?;
+    reactor.attach(&ctx.control)?;
 
     let out: PathBuf = ctx.args.out.clone().context("the monitor needs --out DIR")?;
     let mut trace = TraceWriter::create(out.join("trace.mcap"))?;
@@ -67,6 +81,19 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         }),
         0,
     )?;
+    let mut trace = TraceThread::spawn(trace)?;
+    if ctx.args.clock == ClockMode::Sim {
+        // In lockstep the control loop never waits for anything but its own messages, so the
+        // monitor is worth most when it takes the CPU only when the loop cannot use it: at the
+        // lowest priority (this thread only; the trace writer keeps its own), it runs mostly
+        // when the ground-truth back-pressure (8 intervals) holds the plant, and then drains
+        // those updates in one go instead of interleaving five wake-ups per update with the
+        // loop (2× the loop's throughput on one core; BENCHMARKS.md). Nothing it computes
+        // depends on when it runs.
+        if let Err(e) = stc_harness::stc_runtime::set_thread_nice(MONITOR_NICE) {
+            tracing::debug!("monitor: cannot lower its priority: {e}");
+        }
+    }
     let mut logic = MonitorLogic::new(&spec.name, &trigger, spec.trigger.horizon);
     let horizon_s = stc_core::time::to_seconds(spec.trigger.horizon);
     let clock = ctx.args.clock.name();
@@ -85,18 +112,28 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     let mut claims = PublisherCounts::default();
     let mut finished = false;
     let mut grace_deadline: Option<Instant> = None;
+    let mut last_flush = Instant::now();
     loop {
-        // Wake at least every FLUSH_PERIOD so that a quiet run still gets its trace onto disk
-        // chunk by chunk (what was written survives a kill of the monitor).
         let timeout = grace_deadline
-            .map(|d| d.saturating_duration_since(Instant::now()).min(FLUSH_PERIOD))
-            .unwrap_or(FLUSH_PERIOD);
+            .map(|d| {
+                d.saturating_duration_since(Instant::now())
+                    .min(LOST_WAKEUP_WATCHDOG)
+            })
+            .unwrap_or(LOST_WAKEUP_WATCHDOG);
         let wake = reactor.wait(Some(timeout))?;
         if wake.is_terminate() {
             break;
         }
         if wake == Wake::Timeout {
-            trace.flush()?;
+            // Nothing for a while: clear a lost wake-up, if any, and drain below.
+            reactor.consume(truth_key)?;
+            reactor.consume(status_key)?;
+            // A quiet run still gets its trace onto disk chunk by chunk (what was written
+            // survives a kill of the monitor).
+            if last_flush.elapsed() >= FLUSH_PERIOD {
+                trace.flush()?;
+                last_flush = Instant::now();
+            }
         }
         if ctx.run_commands()?.contains(&RunCommand::Stop) {
             break;
@@ -163,7 +200,10 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         statuses.drain(|s| {
             if s.service_state() == Some(ServiceState::Done) {
                 match s.service_id() {
-                    Some(ServiceId::Plant) => claims.uplink = Some(s.published[TopicId::Measurement.index()]),
+                    Some(ServiceId::Plant) => {
+                        claims.uplink = Some(s.published[TopicId::Measurement.index()]);
+                        claims.safety_stops = Some(s.events[StatusEvent::SafetyStops.index()]);
+                    }
                     Some(ServiceId::Scheduler) => {
                         claims.downlink = Some(s.published[TopicId::Command.index()])
                     }
@@ -188,9 +228,7 @@ pub fn run(args: ServiceArgs) -> Result<()> {
                 ));
             }
         }
-        for (t, record) in &items {
-            trace.write(record, *t)?;
-        }
+        trace.write(items)?;
 
         // The run is over once the last interval is in and both link publishers have said
         // how much they sent; then every publish they claim must have been seen.
@@ -201,7 +239,9 @@ pub fn run(args: ServiceArgs) -> Result<()> {
             if all_seen || grace_over {
                 let summary = logic.summary(clock, claims);
                 let json = serde_json::to_value(&summary)?;
-                trace.write(&Record::Summary(json.clone()), spec.trigger.horizon)?;
+                trace.write(vec![(spec.trigger.horizon, Record::Summary(json.clone()))])?;
+                // Everything is on disk before the launcher hears Done (and soon stops us).
+                trace.sync()?;
                 std::fs::write(
                     out.join("summary.json"),
                     serde_json::to_string_pretty(&json)? + "\n",

@@ -4,7 +4,7 @@ use crate::wall::WallPlantLogic;
 use crate::{PlantLogic, PlantStep};
 use anyhow::Result;
 use ipc_types::messages::{
-    Command, GroundTruthHeader, Measurement, PoseSampleWire, RunCommand, ServiceId, ServiceState,
+    Command, GroundTruthHeader, Measurement, PoseSampleWire, RunCommand, ServiceId, ServiceState, StatusEvent,
 };
 use stc_harness::stc_runtime::{Reactor, SlicePublisher, TopicPublisher, TopicSubscriber};
 use stc_harness::{ClockMode, ServiceArgs, ServiceContext};
@@ -169,7 +169,12 @@ fn run_wall(
     let wall_of = |epoch: Instant, t: i64| epoch + Duration::from_secs_f64(t as f64 * 1e-9 / speed);
     let mut inbox = Vec::new();
     loop {
-        let wake = match (epoch, logic.deadline()) {
+        // The next thing due: a sample, or the safety stop if the command is late.
+        let due = match (logic.deadline(), logic.safety_deadline()) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        let wake = match (epoch, due) {
             (Some(e), Some(d)) => reactor.wait_until(wall_of(e, d))?,
             _ => reactor.wait(None)?,
         };
@@ -191,6 +196,10 @@ fn run_wall(
             if let Err(err) = logic.on_command(cmd, run_time(e)) {
                 tracing::warn!("plant: rejected command: {err}");
             }
+        }
+        if logic.on_safety_deadline(run_time(e)) {
+            tracing::warn!("plant: no command within the safety timeout: robot stopped");
+            ctx.events[StatusEvent::SafetyStops.index()] = logic.safety_stops();
         }
         if let Some(step) = logic.on_deadline(run_time(e)) {
             publish_step(&mut ctx, step, &mut uplink, &mut ground_truth, times)?;

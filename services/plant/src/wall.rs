@@ -26,6 +26,10 @@ pub struct WallPlantLogic {
     deadline: Option<Nanos>,
     samples: Vec<PoseSample>,
     over: bool,
+    safety_timeout: Option<Nanos>,
+    /// Run time of the last measurement still waiting for its command.
+    awaiting_since: Option<Nanos>,
+    safety_stops: u64,
 }
 
 impl WallPlantLogic {
@@ -42,6 +46,12 @@ impl WallPlantLogic {
             deadline: None,
             samples: Vec::new(),
             over: false,
+            safety_timeout: spec
+                .realism
+                .and_then(|r| r.safety_timeout_s)
+                .and_then(stc_core::time::from_seconds),
+            awaiting_since: Some(0),
+            safety_stops: 0,
         }
     }
 
@@ -70,6 +80,34 @@ impl WallPlantLogic {
     /// True once the horizon has been reached.
     pub fn is_over(&self) -> bool {
         self.over
+    }
+
+    /// When the robot must stop if its command has still not come (run time), if it moves.
+    pub fn safety_deadline(&self) -> Option<Nanos> {
+        match (self.safety_timeout, self.awaiting_since) {
+            (Some(timeout), Some(since)) if self.held != Velocity::ZERO && !self.over => {
+                Some(since + timeout)
+            }
+            _ => None,
+        }
+    }
+
+    /// Times the robot was stopped for hearing nothing within the safety timeout.
+    pub fn safety_stops(&self) -> u64 {
+        self.safety_stops
+    }
+
+    /// Stops the robot if the safety deadline has passed at `now`; true when it did.
+    pub fn on_safety_deadline(&mut self, now: Nanos) -> bool {
+        match self.safety_deadline() {
+            Some(deadline) if now >= deadline => {
+                self.advance(now);
+                self.held = Velocity::ZERO;
+                self.safety_stops += 1;
+                true
+            }
+            _ => false,
+        }
     }
 
     /// Moves the robot under the held command until `now`, collecting ground truth.
@@ -103,6 +141,7 @@ impl WallPlantLogic {
         }
         self.advance(now);
         self.held = Velocity::new(cmd.v, cmd.w);
+        self.awaiting_since = None;
         self.deadline = Some(cmd.t_next_ns);
         self.expected_update += 1;
         Ok(())
@@ -129,6 +168,7 @@ impl WallPlantLogic {
         self.interval_start = self.plant.time();
         self.interval_update = self.expected_update;
         let measurement = (!is_final).then(|| self.measurement(self.expected_update));
+        self.awaiting_since = measurement.map(|m| m.sample_time_ns);
         Some(PlantStep {
             ground_truth,
             samples,
@@ -179,6 +219,35 @@ mod tests {
         assert!(p
             .on_command(&command(1, 10_500_000, 20_000_000, 0.0), 11_000_000)
             .is_ok());
+    }
+
+    #[test]
+    fn silence_from_the_remote_centre_stops_the_robot() {
+        let mut s = spec();
+        s.realism = Some(stc_core::realism::PlantRealism {
+            safety_timeout_s: Some(0.2),
+            ..Default::default()
+        });
+        let mut p = WallPlantLogic::new(&s);
+        p.on_command(&command(0, 0, 1_000_000_000, -1.0), 0).unwrap();
+        // The robot moves until its next sample; no deadline while a command is fresh.
+        assert_eq!(p.safety_deadline(), None);
+        let m1 = p.on_deadline(1_000_000_000).unwrap().measurement.unwrap();
+        // Measurement 1 sent: the command must come within 0.2 s.
+        assert_eq!(p.safety_deadline(), Some(1_200_000_000));
+        assert!(!p.on_safety_deadline(1_199_999_999));
+        assert!(p.on_safety_deadline(1_250_000_000));
+        assert_eq!(p.safety_stops(), 1);
+        // Stopped: it stays where it was at the stop.
+        let x_at_stop = -10.0 + 1.25;
+        assert_eq!(p.deadline(), None);
+        assert_eq!(p.safety_deadline(), None);
+        // A late command still applies, and the run goes on.
+        let mut late = command(1, m1.sample_time_ns, 3_000_000_000, 0.0);
+        late.w = 0.0;
+        p.on_command(&late, 2_000_000_000).unwrap();
+        let m2 = p.on_deadline(3_000_000_000).unwrap().measurement.unwrap();
+        assert!((m2.x - x_at_stop).abs() < 1e-12, "{}", m2.x);
     }
 
     #[test]

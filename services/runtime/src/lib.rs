@@ -175,6 +175,7 @@ impl Runtime {
             state: state.code(),
             published: self.counters.published(),
             received: self.counters.received(),
+            events: [0; ipc_types::messages::StatusEvent::COUNT],
         }
     }
 
@@ -235,6 +236,35 @@ impl Runtime {
             }
         }
     }
+}
+
+/// Lets the calling thread run on every core the process's cpuset allows (the kernel keeps
+/// the mask within it), e.g. a helper thread of a process that was pinned to one core.
+pub fn allow_every_core() -> std::io::Result<()> {
+    // SAFETY: sched_setaffinity on the calling thread (pid 0) with a local, fully set mask.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for cpu in 0..libc::CPU_SETSIZE as usize {
+            libc::CPU_SET(cpu, &mut set);
+        }
+        if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(())
+}
+
+/// Sets the nice value of the calling thread only (Linux: `setpriority` on the thread id);
+/// raising it (lower priority) needs no privilege.
+pub fn set_thread_nice(nice: i32) -> std::io::Result<()> {
+    // SAFETY: gettid and setpriority are plain system calls on the calling thread.
+    unsafe {
+        let tid = libc::gettid();
+        if libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, nice) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(())
 }
 
 /// Run time: nanoseconds since an origin instant (the run's start), for wall-clock mode.

@@ -184,6 +184,30 @@ impl Reactor {
         self.attachments.get(key.index()).map(|a| a.topic)
     }
 
+    /// Consumes the pending notifications of one attachment without waiting, as a wake-up
+    /// that reported it would; returns whether there were any.
+    ///
+    /// iceoryx2 0.10 can lose a wake-up when several notifies reach a listener in quick
+    /// succession: a listener whose notification state is reset just before a notify and whose
+    /// socket is read just after it is left *notified* with an empty socket, and a notified
+    /// listener is sent no further datagram, so its attachment never fires again until its
+    /// notifications are consumed. A strictly alternating exchange (each message answered
+    /// before the next is sent, as in the control loop) never meets this; a passive subscriber
+    /// of several publishers (the monitor) does. It attaches two topics that are published
+    /// together and, whenever only one of them fired, consumes the other: a lost wake-up then
+    /// costs nothing, and no attachment stays silent.
+    pub fn consume(&mut self, key: AttachmentKey) -> Result<bool> {
+        let a = self
+            .attachments
+            .get(key.index())
+            .with_context(|| format!("no attachment {}", key.index()))?;
+        let mut any = false;
+        a.listener
+            .try_wait(|_| any = true)
+            .map_err(|e| anyhow::anyhow!("consuming notifications of topic {}: {e:?}", a.topic))?;
+        Ok(any)
+    }
+
     /// Blocks until an attachment fires, `timeout` passes (`None`: wait forever), or a
     /// termination signal arrives. The `WaitSet` rounds timeouts up to whole milliseconds.
     pub fn wait(&mut self, timeout: Option<Duration>) -> Result<Wake> {

@@ -399,18 +399,26 @@ mod tests {
         let mut epoch = good;
         epoch.reference_epoch_ns = 5;
         let mut future = good;
-        (future.has_switch, future.switch_time_ns, future.reference_epoch_ns) = (1, 5, 5);
+        (
+            future.has_switch,
+            future.switch_time_ns,
+            future.reference_epoch_ns,
+        ) = (1, 5, 5);
         assert_eq!(
             sch.on_control(&nan_v),
             Err(SchedulerRejected::NotFinite("control output"))
         );
         assert!(matches!(
             sch.on_control(&flag),
-            Err(SchedulerRejected::InvalidControl(ControlOutputError::BadFlag { .. }))
+            Err(SchedulerRejected::InvalidControl(
+                ControlOutputError::BadFlag { .. }
+            ))
         ));
         assert!(matches!(
             sch.on_control(&epoch),
-            Err(SchedulerRejected::InvalidControl(ControlOutputError::BadEpoch { .. }))
+            Err(SchedulerRejected::InvalidControl(
+                ControlOutputError::BadEpoch { .. }
+            ))
         ));
         assert!(matches!(
             sch.on_control(&future),
@@ -423,7 +431,10 @@ mod tests {
             sch.on_measurement(&measurement(1, cmd.t_next_ns - 1)),
             Err(SchedulerRejected::BadSampleTime { .. })
         ));
-        assert!(sch.on_measurement(&measurement(1, cmd.t_next_ns)).unwrap().is_some());
+        assert!(sch
+            .on_measurement(&measurement(1, cmd.t_next_ns))
+            .unwrap()
+            .is_some());
         assert_eq!(sch.rejected(), 9);
     }
 

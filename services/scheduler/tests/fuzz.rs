@@ -112,7 +112,12 @@ fn clean_run(spec: &RunSpec, plan_late: bool) -> Vec<(Input, Output)> {
             other => panic!("{other:?}"),
         };
         let mut samples = Vec::new();
-        plant.hold(Velocity::new(cmd.v, cmd.w), cmd.t_next_ns, spec.metric_step, &mut samples);
+        plant.hold(
+            Velocity::new(cmd.v, cmd.w),
+            cmd.t_next_ns,
+            spec.metric_step,
+            &mut samples,
+        );
         if s.is_last(&cmd) {
             break;
         }
@@ -182,8 +187,8 @@ fn wild_control() -> impl Strategy<Value = ControlOutput> {
         [wild_code(), wild_code(), wild_code()],
         prop_oneof![Just((0i64, 0i64)), (wild_time(), wild_time())],
     )
-        .prop_map(|(k, [v, w, lyapunov, lyapunov_rate], [phase, stopped, has_switch], (st, ep))| {
-            ControlOutput {
+        .prop_map(
+            |(k, [v, w, lyapunov, lyapunov_rate], [phase, stopped, has_switch], (st, ep))| ControlOutput {
                 header: Header::at(0),
                 update_index: k,
                 v,
@@ -195,15 +200,108 @@ fn wild_control() -> impl Strategy<Value = ControlOutput> {
                 has_switch,
                 switch_time_ns: st,
                 reference_epoch_ns: ep,
-            }
+            },
+        )
+}
+
+/// Arbitrary values for some fields of a message (the bits of `mask` say which).
+#[derive(Clone, Debug)]
+struct Mutation {
+    mask: u16,
+    floats: [f64; 4],
+    times: [Nanos; 2],
+    index: u64,
+    codes: [u8; 3],
+}
+
+fn mutation() -> impl Strategy<Value = Mutation> {
+    (
+        any::<u16>(),
+        [wild_f64(), wild_f64(), wild_f64(), wild_f64()],
+        [wild_time(), wild_time()],
+        wild_index(),
+        [wild_code(), wild_code(), wild_code()],
+    )
+        .prop_map(|(mask, floats, times, index, codes)| Mutation {
+            mask,
+            floats,
+            times,
+            index,
+            codes,
         })
 }
 
-fn wild_input() -> impl Strategy<Value = Input> {
+impl Mutation {
+    fn on(&self, bit: u16) -> bool {
+        self.mask & (1 << bit) != 0
+    }
+
+    /// `input` with the selected fields replaced.
+    fn apply(&self, input: &Input) -> Input {
+        match *input {
+            Input::Plan(v) => Input::Plan(if self.on(0) { self.index } else { v }),
+            Input::Measurement(mut m) => {
+                let f = self.floats;
+                for (bit, field) in [(0, &mut m.x), (1, &mut m.y), (2, &mut m.theta)] {
+                    if self.on(bit) {
+                        *field = f[bit as usize];
+                    }
+                }
+                if self.on(3) {
+                    m.sample_time_ns = self.times[0];
+                }
+                if self.on(4) {
+                    m.update_index = self.index;
+                }
+                Input::Measurement(m)
+            }
+            Input::Control(mut o) => {
+                let f = self.floats;
+                let floats = [&mut o.v, &mut o.w, &mut o.lyapunov, &mut o.lyapunov_rate];
+                for (bit, field) in floats.into_iter().enumerate() {
+                    if self.on(bit as u16) {
+                        *field = f[bit];
+                    }
+                }
+                let codes = [&mut o.phase, &mut o.stopped, &mut o.has_switch];
+                for (i, field) in codes.into_iter().enumerate() {
+                    if self.on(4 + i as u16) {
+                        *field = self.codes[i];
+                    }
+                }
+                if self.on(7) {
+                    o.switch_time_ns = self.times[0];
+                }
+                if self.on(8) {
+                    o.reference_epoch_ns = self.times[1];
+                }
+                if self.on(9) {
+                    o.update_index = self.index;
+                }
+                Input::Control(o)
+            }
+        }
+    }
+}
+
+/// One step of an arbitrary sequence.
+#[derive(Clone, Debug)]
+enum Step {
+    /// An arbitrary message.
+    Wild(Input),
+    /// The next message of a valid run (so that the sequence reaches states deep in a run).
+    Next,
+    /// The next message of a valid run with some fields arbitrary, not consuming it.
+    Mutated(Mutation),
+}
+
+fn step() -> impl Strategy<Value = Step> {
     prop_oneof![
-        1 => prop_oneof![0..4u64, any::<u64>()].prop_map(Input::Plan),
-        4 => wild_measurement().prop_map(Input::Measurement),
-        4 => wild_control().prop_map(Input::Control),
+        1 => prop_oneof![0..4u64, any::<u64>()].prop_map(|v| Step::Wild(Input::Plan(v))),
+        2 => wild_measurement().prop_map(|m| Step::Wild(Input::Measurement(m))),
+        2 => wild_control().prop_map(|o| Step::Wild(Input::Control(o))),
+        4 => Just(Step::Next),
+        4 => mutation().prop_map(Step::Mutated),
     ]
 }
 
@@ -326,7 +424,7 @@ impl Expecting {
             }
             7 => {
                 let v = 2 + c.code % 254;
-                if c.n % 2 == 0 {
+                if c.n & 1 == 0 {
                     o.stopped = v;
                 } else {
                     o.has_switch = v;
@@ -346,7 +444,8 @@ impl Expecting {
                 Input::Control(o)
             }
             10 => {
-                (o.has_switch, o.switch_time_ns, o.reference_epoch_ns) = (1, t_k + 1 + spread, t_k + 1 + spread);
+                (o.has_switch, o.switch_time_ns, o.reference_epoch_ns) =
+                    (1, t_k + 1 + spread, t_k + 1 + spread);
                 Input::Control(o)
             }
             11 if self.plan.is_some() => Input::Plan(self.plan.unwrap_or(0).saturating_sub(c.n % 3)),
@@ -367,13 +466,27 @@ proptest! {
     fn arbitrary_messages_never_panic_and_refusals_change_nothing(
         p in 0..PRESETS.len(),
         t in 0..TRIGGERS.len(),
-        inputs in proptest::collection::vec(wild_input(), 0..40),
+        plan_late in any::<bool>(),
+        steps in proptest::collection::vec(step(), 0..60),
     ) {
         let spec = spec(PRESETS[p], TRIGGERS[t]);
+        let mut valid = clean_run(&spec, plan_late).into_iter().map(|(input, _)| input).peekable();
         let mut fuzzed = SchedulerLogic::new(spec.clone());
         let mut clean = SchedulerLogic::new(spec.clone());
         let mut refused = 0;
-        for input in &inputs {
+        for step in steps {
+            let input = match step {
+                Step::Wild(input) => input,
+                Step::Next => match valid.next() {
+                    Some(input) => input,
+                    None => continue,
+                },
+                Step::Mutated(m) => match valid.peek() {
+                    Some(input) => m.apply(input),
+                    None => continue,
+                },
+            };
+            let input = &input;
             let out = apply(&mut fuzzed, &spec, input);
             if out.is_ok() {
                 prop_assert_eq!(&apply(&mut clean, &spec, input), &out, "{:?}", input);
@@ -384,8 +497,6 @@ proptest! {
         }
         prop_assert_eq!(clean.rejected(), 0);
         prop_assert_eq!(fuzzed.plan_version(), clean.plan_version());
-        let oks = inputs.iter().filter(|i| matches!(i, Input::Control(_))).count();
-        eprintln!("STAT inputs {} refused {} controls {} accepted {}", inputs.len(), refused, oks, inputs.len() as u64 - refused);
     }
 
     /// A whole valid run with corrupted messages injected before every valid one: each
@@ -413,7 +524,6 @@ proptest! {
             expecting.update(input, expected);
         }
         prop_assert_eq!(fuzzed.rejected(), injected);
-        eprintln!("STAT2 run {} injected {}", run.len(), injected);
         // After the last command nothing more is accepted.
         let after = expecting.corrupt(&Corruption { which: 4, bad: 0.0, n: 0, code: 0 });
         prop_assert!(!apply(&mut fuzzed, &spec, &after).is_ok());

@@ -18,6 +18,9 @@ use crate::topic::{Topic, MESSAGE_ENCODING, SCHEMA_ENCODING};
 /// the two times.
 const MESSAGE_OVERHEAD: u64 = 1 + 8 + 2 + 4 + 8 + 8;
 
+/// The zstd level of [`TraceCompression::Zstd`] (see [`TraceWriter::create_with_options`]).
+pub const ZSTD_LEVEL: u32 = 1;
+
 /// How chunks are compressed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum TraceCompression {
@@ -48,7 +51,11 @@ impl Default for TraceWriterOptions {
         Self {
             chunk_size: 256 * 1024,
             max_chunk_age: Some(Duration::from_secs(1)),
-            compression: TraceCompression::Zstd,
+            compression: match std::env::var("STC_EXP_COMP").as_deref() {
+                Ok("none") => TraceCompression::None,
+                Ok("lz4") => TraceCompression::Lz4,
+                _ => TraceCompression::Zstd,
+            },
         }
     }
 }
@@ -132,6 +139,11 @@ impl TraceWriter {
             .disable_seeking(true)
             // The monitor shares the machine with the control loop: compress on this thread.
             .compression_threads(0)
+            // zstd level 1 (the library's default is 3): the monitor's largest single cost
+            // (a third of its CPU time at level 3) is compressing the trace's chunks, and
+            // level 1 compresses them ~2× faster for traces ~10 % larger; readers decompress
+            // any level alike (BENCHMARKS.md).
+            .compression_level(ZSTD_LEVEL)
             .create(BufWriter::new(file))
             .and_then(|mut writer| {
                 // Put the magic and header on disk now: a writer killed before its first chunk

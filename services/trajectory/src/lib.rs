@@ -132,7 +132,10 @@ mod tests {
             assert!(g.revise(p, 5).is_err(), "{i}");
         }
         assert_eq!((g.rejected(), g.version()), (4, 1));
-        assert_eq!(plan_from_wire(&g.message(0).0, &g.message(0).1).unwrap(), spec.plan);
+        assert_eq!(
+            plan_from_wire(&g.message(0).0, &g.message(0).1).unwrap(),
+            spec.plan
+        );
     }
 
     #[test]
