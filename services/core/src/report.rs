@@ -33,6 +33,22 @@ pub struct UpdateRecord {
     pub switch_time: Option<Nanos>,
 }
 
+impl UpdateRecord {
+    /// The record of an update at `t`: the controller's decision and the predicted next instant.
+    pub fn of(t: Nanos, decision: &crate::ControlDecision, prediction: &crate::Prediction) -> Self {
+        Self {
+            t,
+            phase: decision.phase,
+            u: decision.u,
+            lyapunov: decision.lyapunov,
+            lyapunov_rate: decision.lyapunov_rate,
+            next: prediction.next,
+            reason: prediction.reason,
+            switch_time: decision.switch_time,
+        }
+    }
+}
+
 /// Figures of one phase of a run (Table 3's rows).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PhaseReport {

@@ -284,6 +284,7 @@ impl Check {
     }
     fn duration(key: &str, seconds: f64) -> Result<Nanos, ScenarioError> {
         Self::positive(key, seconds)?;
+        Self::at_most(key, seconds, MAX_DURATION_S)?;
         match from_seconds(seconds) {
             Some(ns) if ns > 0 => Ok(ns),
             _ => Err(invalid(
@@ -293,12 +294,41 @@ impl Check {
         }
     }
     fn pose(key: &str, p: Pose) -> Result<Pose, ScenarioError> {
-        Self::finite(&format!("{key}.x"), p.x)?;
-        Self::finite(&format!("{key}.y"), p.y)?;
-        Self::finite(&format!("{key}.theta"), p.theta)?;
+        Self::at_most(&format!("{key}.x"), p.x, MAX_DISTANCE_M)?;
+        Self::at_most(&format!("{key}.y"), p.y, MAX_DISTANCE_M)?;
+        Self::at_most(&format!("{key}.theta"), p.theta, MAX_ANGLE_RAD)?;
         Ok(p)
     }
+    /// Finite and `|v| ≤ max`: magnitudes beyond the physical keep `d²` and V finite.
+    fn at_most(key: &str, v: f64, max: f64) -> Result<f64, ScenarioError> {
+        Self::finite(key, v)?;
+        if v.abs() <= max {
+            Ok(v)
+        } else {
+            Err(invalid(
+                key,
+                format!("must be at most {max:e} in magnitude (got {v})"),
+            ))
+        }
+    }
+    fn gain(key: &str, v: f64) -> Result<f64, ScenarioError> {
+        Self::positive(key, v)?;
+        Self::at_most(key, v, MAX_GAIN)
+    }
 }
+
+/// Largest position, distance or radius a scenario may give (m).
+pub const MAX_DISTANCE_M: f64 = 1e6;
+/// Largest heading magnitude (rad).
+pub const MAX_ANGLE_RAD: f64 = 1e3;
+/// Largest gain.
+pub const MAX_GAIN: f64 = 1e6;
+/// Largest speed (m/s) and turn rate (rad/s) of a reference.
+pub const MAX_SPEED: f64 = 1e3;
+/// Largest duration of a run or of a whole reference (s).
+pub const MAX_DURATION_S: f64 = 1e8;
+/// Most segments a reference may have.
+pub const MAX_SEGMENTS: u64 = 1_000_000;
 
 impl Scenario {
     /// Parses a scenario from TOML text and validates it.
@@ -394,13 +424,23 @@ impl Scenario {
         let plan = self.reference.plan()?;
 
         let c = &self.controller;
-        Check::positive("controller.approach.lambda", c.approach.lambda)?;
-        Check::positive("controller.approach.k_v1", c.approach.k_v1)?;
-        Check::positive("controller.approach.k_w1", c.approach.k_w1)?;
-        Check::positive("controller.tracking.k_v2", c.tracking.k_v2)?;
-        Check::positive("controller.tracking.k_w2", c.tracking.k_w2)?;
+        Check::gain("controller.approach.lambda", c.approach.lambda)?;
+        Check::gain("controller.approach.k_v1", c.approach.k_v1)?;
+        Check::gain("controller.approach.k_w1", c.approach.k_w1)?;
+        Check::gain("controller.tracking.k_v2", c.tracking.k_v2)?;
+        Check::gain("controller.tracking.k_w2", c.tracking.k_w2)?;
         Check::positive("controller.switch_distance_m", c.switch_distance_m)?;
+        Check::at_most(
+            "controller.switch_distance_m",
+            c.switch_distance_m,
+            MAX_DISTANCE_M,
+        )?;
         Check::non_negative("controller.arrival_tolerance_m", c.arrival_tolerance_m)?;
+        Check::at_most(
+            "controller.arrival_tolerance_m",
+            c.arrival_tolerance_m,
+            MAX_DISTANCE_M,
+        )?;
         if c.mode == Mode::Supervised && c.arrival_tolerance_m >= c.switch_distance_m {
             return Err(invalid(
                 "controller.arrival_tolerance_m",
@@ -537,6 +577,17 @@ impl crate::realism::PlantRealism {
 }
 
 impl ReferenceConfig {
+    fn radius(radius: f64) -> Result<f64, ScenarioError> {
+        let r = Check::positive("reference.radius", radius)?;
+        if !(1e-3..=MAX_DISTANCE_M).contains(&r) {
+            return Err(invalid(
+                "reference.radius",
+                format!("must be between 1e-3 and 1e6 m (got {r})"),
+            ));
+        }
+        Ok(r)
+    }
+
     /// The plan this reference describes (validated).
     pub fn plan(&self) -> Result<Plan, ScenarioError> {
         Ok(match self {
@@ -549,7 +600,7 @@ impl ReferenceConfig {
                 Check::duration("reference.duration_s", *duration_s)?;
                 shapes::line(
                     Check::pose("reference.start", *start)?,
-                    Check::finite("reference.speed", *speed)?,
+                    Check::at_most("reference.speed", *speed, MAX_SPEED)?,
                     *duration_s,
                 )
             }
@@ -561,10 +612,18 @@ impl ReferenceConfig {
                 duration_s,
             } => {
                 Check::duration("reference.duration_s", *duration_s)?;
+                let radius = Self::radius(*radius)?;
+                let speed = Check::at_most("reference.speed", *speed, MAX_SPEED)?;
+                Check::at_most("reference.speed", speed / radius, MAX_SPEED).map_err(|_| {
+                    invalid(
+                        "reference.speed",
+                        "divided by the radius must be a turn rate of at most 1e3 rad/s",
+                    )
+                })?;
                 shapes::circle(
                     Check::pose("reference.start", *start)?,
-                    Check::positive("reference.radius", *radius)?,
-                    Check::finite("reference.speed", *speed)?,
+                    radius,
+                    speed,
                     *direction == Direction::CounterClockwise,
                     *duration_s,
                 )
@@ -585,21 +644,52 @@ impl ReferenceConfig {
                         format!("must be between 1 and 10000 (got {arcs_per_loop})"),
                     ));
                 }
+                if 2 * u64::from(*laps) * u64::from(*arcs_per_loop) > MAX_SEGMENTS {
+                    return Err(invalid(
+                        "reference.laps",
+                        format!("laps × 2 × arcs_per_loop must be at most {MAX_SEGMENTS} segments"),
+                    ));
+                }
+                let radius = Self::radius(*radius)?;
+                let speed = Check::positive("reference.speed", *speed)?;
+                Check::at_most("reference.speed", speed, MAX_SPEED)?;
+                let arc_s = std::f64::consts::TAU * radius / speed / f64::from(*arcs_per_loop);
+                if arc_s < 1e-6 || arc_s * 2.0 * f64::from(*arcs_per_loop) * f64::from(*laps) > MAX_DURATION_S
+                {
+                    return Err(invalid(
+                        "reference.speed",
+                        format!("with this radius gives arcs of {arc_s} s: each must last at least 1 µs and the whole eight at most {MAX_DURATION_S:e} s"),
+                    ));
+                }
                 shapes::eight(
                     Check::pose("reference.start", *start)?,
-                    Check::positive("reference.radius", *radius)?,
-                    Check::positive("reference.speed", *speed)?,
+                    radius,
+                    speed,
                     *laps,
                     *arcs_per_loop,
                 )
             }
             ReferenceConfig::Segments { start, segments } => {
+                if segments.len() as u64 > MAX_SEGMENTS {
+                    return Err(invalid(
+                        "reference.segments",
+                        format!("at most {MAX_SEGMENTS} segments"),
+                    ));
+                }
+                let mut total = 0.0;
                 let mut out = Vec::with_capacity(segments.len());
                 for (i, s) in segments.iter().enumerate() {
                     let duration =
                         Check::duration(&format!("reference.segments[{i}].duration_s"), s.duration_s)?;
-                    let v = Check::finite(&format!("reference.segments[{i}].v"), s.v)?;
-                    let w = Check::finite(&format!("reference.segments[{i}].w"), s.w)?;
+                    let v = Check::at_most(&format!("reference.segments[{i}].v"), s.v, MAX_SPEED)?;
+                    let w = Check::at_most(&format!("reference.segments[{i}].w"), s.w, MAX_SPEED)?;
+                    total += s.duration_s;
+                    if total > MAX_DURATION_S {
+                        return Err(invalid(
+                            &format!("reference.segments[{i}].duration_s"),
+                            format!("makes the reference longer than {MAX_DURATION_S:e} s"),
+                        ));
+                    }
                     out.push(Segment {
                         duration,
                         velocity: crate::kinematics::Velocity::new(v, w),

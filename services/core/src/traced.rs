@@ -74,16 +74,7 @@ pub fn simulate_observed<O: StepObserver + ?Sized>(
             measured,
             decision.u,
         );
-        let record = UpdateRecord {
-            t,
-            phase: decision.phase,
-            u: decision.u,
-            lyapunov: decision.lyapunov,
-            lyapunov_rate: decision.lyapunov_rate,
-            next: prediction.next,
-            reason: prediction.reason,
-            switch_time: decision.switch_time,
-        };
+        let record = UpdateRecord::of(t, &decision, &prediction);
         observer.on_update(spec, measured, &decision, &record);
         recorder.record_update(record);
         samples.clear();
@@ -185,16 +176,7 @@ fn simulate_over_channel<O: StepObserver + ?Sized>(
             state,
             decision.u,
         );
-        let record = UpdateRecord {
-            t: t_s,
-            phase: decision.phase,
-            u: decision.u,
-            lyapunov: decision.lyapunov,
-            lyapunov_rate: decision.lyapunov_rate,
-            next: prediction.next,
-            reason: prediction.reason,
-            switch_time: decision.switch_time,
-        };
+        let record = UpdateRecord::of(t_s, &decision, &prediction);
         observer.on_update(spec, measured, &decision, &record);
         recorder.record_update(record);
         metric_ctx = decision.context;

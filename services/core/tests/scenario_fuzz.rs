@@ -6,9 +6,9 @@
 //! TOML tables (random leaves replaced by random values of random types, keys deleted,
 //! unknown keys added, the reference switched to an explicit segment list).
 //!
-//! Known core bugs that these tests found are pinned by the `#[ignore]`d tests at the end,
-//! each with its minimal input; the properties skip exactly those failures (see
-//! [`KNOWN_BUGS`]) so that they keep guarding everything else until the core is fixed.
+//! Core bugs that these tests found (unbounded magnitudes, overflowing plan durations,
+//! unbounded laps) are fixed in the scenario validation; the tests at the end pin each with
+//! its minimal input.
 
 use proptest::prelude::*;
 use stc_core::{preset, simulate, RunReport, Scenario, PRESET_NAMES};
@@ -48,20 +48,6 @@ fn catching<T>(f: impl FnOnce() -> T) -> Result<T, String> {
     let r = panic::catch_unwind(AssertUnwindSafe(f));
     CATCHING.with(|c| *c.borrow_mut() = false);
     r.map_err(|_| PANIC.with(|p| p.borrow_mut().take()).unwrap_or_default())
-}
-
-/// Core bugs found by these tests, by the panic they cause (`file`, message fragment); the
-/// `#[ignore]`d tests below reproduce each with a minimal input. Remove an entry once fixed.
-const KNOWN_BUGS: [(&str, &str); 1] = [
-    // `Plan::new` adds segment durations unchecked: an eight with a large radius, or an
-    // explicit segment list, whose total exceeds i64::MAX ns panics inside `from_toml`.
-    ("plan.rs", "attempt to add with overflow"),
-];
-
-fn is_known_bug(panic: &str) -> bool {
-    KNOWN_BUGS
-        .iter()
-        .any(|(file, msg)| panic.contains(file) && panic.contains(msg))
 }
 
 // --- Arbitrary text ------------------------------------------------------------------------------
@@ -436,7 +422,6 @@ fn check_accepted(s: &Scenario) -> Result<Option<RunReport>, TestCaseError> {
     match catching(|| simulate(&spec)) {
         Ok(Ok(report)) => Ok(Some(report)),
         Ok(Err(_)) => Ok(None),
-        Err(p) if is_known_bug(&p) => Ok(None),
         Err(p) => Err(TestCaseError::fail(format!(
             "simulate panicked: {p}\n{}",
             short.to_toml()
@@ -444,11 +429,10 @@ fn check_accepted(s: &Scenario) -> Result<Option<RunReport>, TestCaseError> {
     }
 }
 
-/// `from_toml` without panicking (the known bugs aside): `None` for a known bug.
+/// `from_toml`, failing the test case on a panic.
 fn load(text: &str) -> Result<Option<Result<Scenario, stc_core::ScenarioError>>, TestCaseError> {
     match catching(|| Scenario::from_toml(text)) {
         Ok(r) => Ok(Some(r)),
-        Err(p) if is_known_bug(&p) => Ok(None),
         Err(p) => Err(TestCaseError::fail(format!("from_toml panicked: {p}\n{text}"))),
     }
 }
@@ -514,7 +498,6 @@ proptest! {
     /// [`huge_gains_leak_nan_and_inf_into_the_report`] (random cases find it in about 1 of
     /// 130). Ignored until the core bounds magnitudes.
     #[test]
-    #[ignore = "bug: finite but huge scenario values leak NaN/inf into the report"]
     fn accepted_scenarios_report_only_finite_numbers(text in mutated_scenario()) {
         if let Some(Ok(s)) = load(&text)? {
             if let Some(report) = check_accepted(&s)? {
@@ -540,7 +523,6 @@ proptest! {
     /// moving. Random cases reach it only now and then; the minimal inputs are in
     /// [`eight_with_a_huge_or_tiny_radius_compiles_to_an_invalid_plan`]. Ignored until fixed.
     #[test]
-    #[ignore = "bug: an eight can compile to 0 ns arcs with an infinite turn rate"]
     fn accepted_scenarios_compile_to_valid_plans(text in mutated_scenario()) {
         if let Some(Ok(s)) = load(&text)? {
             let plan = s.compile().unwrap().plan;
@@ -555,7 +537,7 @@ proptest! {
     }
 }
 
-// --- Minimal inputs of the bugs found (ignored until the core is fixed) ---------------------------
+// --- Minimal inputs of the bugs these tests found (fixed in the core's validation) ---------------
 
 /// A preset as TOML with `from` replaced by `to` (the text must occur).
 fn preset_with(name: &str, from: &str, to: &str) -> String {
@@ -569,7 +551,6 @@ fn preset_with(name: &str, from: &str, to: &str) -> String {
 /// arcs lasts 3.9e18 ns and their sum overflows i64. Expected: `Err(Invalid)` naming
 /// `reference.radius` (or the path's total duration).
 #[test]
-#[ignore = "bug: Plan::new overflows adding segment durations (panic in from_toml)"]
 fn eight_with_a_huge_radius_is_rejected_not_a_panic() {
     let text = preset_with("paper-experiment", "radius = 2.0", "radius = 1e9");
     let r = catching(|| Scenario::from_toml(&text));
@@ -579,7 +560,6 @@ fn eight_with_a_huge_radius_is_rejected_not_a_panic() {
 /// BUG (core, same overflow): two explicit segments of 5e9 s each, both valid durations
 /// alone, sum past i64::MAX ns and `from_toml` panics.
 #[test]
-#[ignore = "bug: Plan::new overflows adding segment durations (panic in from_toml)"]
 fn segments_summing_past_292_years_are_rejected_not_a_panic() {
     let mut doc: Table = preset("paper-track").unwrap().to_toml().parse().unwrap();
     let reference: Table = "shape = \"segments\"\n\
@@ -599,45 +579,39 @@ fn segments_summing_past_292_years_are_rejected_not_a_panic() {
 /// harmless) and expects a refusal; the bound is for the lead to choose (e.g. at most 10^6
 /// segments in total, as `arcs_per_loop` is already capped at 10000).
 #[test]
-#[ignore = "bug: reference.laps is unbounded (unbounded allocation in from_toml)"]
 fn eight_with_absurd_laps_is_rejected() {
     let text = preset_with("paper-experiment", "laps = 1", "laps = 1000000");
     assert!(Scenario::from_toml(&text).is_err());
 }
 
-/// BUG (core, scenario validation): a finite robot start 1e160 m away is accepted; at the
-/// first update `V = inf` and `V̇ = NaN`, the control drives the plant to a non-finite pose and
-/// the 1 s run reports `d_rms_m = NaN`, `final_distance_m = inf`. (At 1e150 m everything
-/// stays finite.) The same with paper-track or paper-experiment (`final_distance_m = NaN`).
+/// Was a bug (core, scenario validation): a finite robot start 1e160 m away was accepted and
+/// the report carried NaN/inf. Positions are now bounded (1e6 m) and such a start is refused
+/// with the key named.
 #[test]
-#[ignore = "bug: finite but huge scenario values leak NaN/inf into the report"]
-fn huge_start_position_leaks_nan_into_the_report() {
+fn huge_start_position_is_rejected() {
     let mut s = preset("paper-reach").unwrap();
     s.robot.start.x = -1e160;
-    s.horizon_s = 1.0;
-    let s = Scenario::from_toml(&s.to_toml()).expect("accepted today");
-    let r = simulate(&s.compile().unwrap()).unwrap();
-    assert_eq!(non_finite(&r), Vec::<String>::new());
+    match Scenario::from_toml(&s.to_toml()) {
+        Err(stc_core::ScenarioError::Invalid { key, .. }) => assert_eq!(key, "robot.start.x"),
+        other => panic!("expected a refusal naming robot.start.x, got {other:?}"),
+    }
 }
 
-/// BUG (core, scenario validation): finite but huge gains are accepted and overflow:
-/// `controller.approach.lambda = 1e308` gives `V = inf, V̇ = -inf` at the first update;
-/// `controller.approach.k_v1 = 1e300` gives `d_rms_m = inf` and `V̇ = NaN`.
+/// Was a bug (core, scenario validation): finite but huge gains overflowed V. Gains are now
+/// bounded (1e6) and refused with the key named.
 #[test]
-#[ignore = "bug: finite but huge scenario values leak NaN/inf into the report"]
-fn huge_gains_leak_nan_and_inf_into_the_report() {
-    for (lambda, k_v1) in [(1e308, 0.1), (0.01, 1e300)] {
+fn huge_gains_are_rejected() {
+    for (lambda, k_v1, key) in [
+        (1e308, 0.1, "controller.approach.lambda"),
+        (0.01, 1e300, "controller.approach.k_v1"),
+    ] {
         let mut s = preset("paper-reach").unwrap();
         s.controller.approach.lambda = lambda;
         s.controller.approach.k_v1 = k_v1;
-        s.horizon_s = 1.0;
-        let s = Scenario::from_toml(&s.to_toml()).expect("accepted today");
-        let r = simulate(&s.compile().unwrap()).unwrap();
-        assert_eq!(
-            non_finite(&r),
-            Vec::<String>::new(),
-            "lambda {lambda}, k_v1 {k_v1}"
-        );
+        match Scenario::from_toml(&s.to_toml()) {
+            Err(stc_core::ScenarioError::Invalid { key: k, .. }) => assert_eq!(k, key),
+            other => panic!("expected a refusal naming {key}, got {other:?}"),
+        }
     }
 }
 
@@ -646,7 +620,6 @@ fn huge_gains_leak_nan_and_inf_into_the_report() {
 /// of 0 ns; `radius = 1e-310` (subnormal, > 0) also gives `w = speed / radius = inf`. Each is
 /// accepted by `from_toml`. Expected: `Err(Invalid)` naming `reference.radius`.
 #[test]
-#[ignore = "bug: an eight can compile to 0 ns arcs with an infinite turn rate"]
 fn eight_with_a_huge_or_tiny_radius_compiles_to_an_invalid_plan() {
     for radius in ["1e10", "1e-12", "1e-310"] {
         let text = preset_with("paper-experiment", "radius = 2.0", &format!("radius = {radius}"));

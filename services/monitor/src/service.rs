@@ -35,6 +35,12 @@ const LOST_WAKEUP_WATCHDOG: Duration = Duration::from_millis(10);
 /// How long to wait for messages the publishers say they sent before declaring them lost.
 const ACCOUNTING_GRACE: Duration = Duration::from_millis(500);
 
+/// Accounts an uplink publish and traces it.
+fn account_measurement(m: &Measurement, logic: &mut MonitorLogic, items: &mut Vec<(i64, Record)>) {
+    logic.on_measurement(m);
+    items.push((m.header.t_ns, Record::Measurement(measurement_record(m))));
+}
+
 /// Runs the monitor until the launcher stops it.
 pub fn run(args: ServiceArgs) -> Result<()> {
     let mut ctx = ServiceContext::start(ServiceId::Monitor, args)?;
@@ -113,6 +119,7 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     let mut finished = false;
     let mut grace_deadline: Option<Instant> = None;
     let mut last_flush = Instant::now();
+    let mut measurements: Vec<Measurement> = Vec::new();
     loop {
         let timeout = grace_deadline
             .map(|d| {
@@ -149,10 +156,13 @@ pub fn run(args: ServiceArgs) -> Result<()> {
                 Err(e) => tracing::warn!("monitor: invalid plan: {e}"),
             }
         })?;
-        uplink.drain(|m| {
-            logic.on_measurement(m);
-            items.push((m.header.t_ns, Record::Measurement(measurement_record(m))));
-        })?;
+        // Measurements are accounted in update order with the commands (each before the
+        // command of its update, which follows it on the link), so that a command's
+        // channel-load record counts exactly the accesses up to its update, however many
+        // updates this wake-up drained.
+        measurements.clear();
+        uplink.drain(|m| measurements.push(*m))?;
+        let mut pending = measurements.iter().peekable();
         outputs.drain(|o| {
             logic.on_control(o);
             if let Some(r) = controller_record(o) {
@@ -166,6 +176,9 @@ pub fn run(args: ServiceArgs) -> Result<()> {
             }
         })?;
         downlink.drain(|cmd| {
+            while let Some(m) = pending.next_if(|m| m.update_index <= cmd.update_index) {
+                account_measurement(m, &mut logic, &mut items);
+            }
             logic.on_command(cmd);
             items.push((cmd.header.t_ns, Record::Command(command_record(cmd))));
             let (up, down) = logic.link_counts();
@@ -183,6 +196,9 @@ pub fn run(args: ServiceArgs) -> Result<()> {
                 }),
             ));
         })?;
+        for m in pending {
+            account_measurement(m, &mut logic, &mut items);
+        }
         truth.drain(|h, samples| {
             logic.on_ground_truth(h, samples);
             for s in samples {

@@ -43,6 +43,19 @@ pub enum CommandRejected {
     RunOver,
 }
 
+/// What the robot measures now, as the measurement of update `index`.
+pub(crate) fn measurement_now(plant: &Plant, index: u64) -> Measurement {
+    let pose = plant.measured();
+    Measurement {
+        header: Header::at(plant.time()),
+        sample_time_ns: plant.time(),
+        x: pose.x,
+        y: pose.y,
+        theta: pose.theta,
+        update_index: index,
+    }
+}
+
 /// What the plant publishes after applying one command.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlantStep {
@@ -89,15 +102,7 @@ impl PlantLogic {
     }
 
     fn measurement(&self) -> Measurement {
-        let pose = self.plant.measured();
-        Measurement {
-            header: Header::at(self.plant.time()),
-            sample_time_ns: self.plant.time(),
-            x: pose.x,
-            y: pose.y,
-            theta: pose.theta,
-            update_index: self.expected_update,
-        }
+        measurement_now(&self.plant, self.expected_update)
     }
 
     /// Applies a command: validates it, holds it until its `t_next` and samples there.

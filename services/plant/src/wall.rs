@@ -61,15 +61,7 @@ impl WallPlantLogic {
     }
 
     fn measurement(&self, index: u64) -> Measurement {
-        let pose = self.plant.measured();
-        Measurement {
-            header: Header::at(self.plant.time()),
-            sample_time_ns: self.plant.time(),
-            x: pose.x,
-            y: pose.y,
-            theta: pose.theta,
-            update_index: index,
-        }
+        crate::measurement_now(&self.plant, index)
     }
 
     /// When the next measurement is due (run time), if a command set it.
@@ -153,7 +145,9 @@ impl WallPlantLogic {
         if now < deadline {
             return None;
         }
-        let is_final = deadline >= self.horizon;
+        // An interval that reaches the horizon is the last, also when the sample due before
+        // it is only taken after it (a measurement at the horizon could not be answered).
+        let is_final = deadline >= self.horizon || now >= self.horizon;
         self.advance(if is_final { self.horizon } else { now });
         let ground_truth = GroundTruthHeader {
             header: Header::at(self.interval_start),

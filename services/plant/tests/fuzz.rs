@@ -313,14 +313,13 @@ proptest! {
     }
 }
 
-/// BUG (plant, wall clock; lead to fix in `services/plant/src/wall.rs`): a measurement due
+/// Was a bug (plant, wall clock; fixed in `services/plant/src/wall.rs`): a measurement due
 /// just before the horizon but polled after it is sampled *at* the horizon (time is clamped)
 /// and published as a non-final measurement. Its answer would need `t_k = horizon < t_next ≤
 /// horizon`, which no command satisfies (the scheduler predicts `t_next = horizon`, refused as
 /// `BadTimes`), so the last interval never closes and the run never completes. Expected: an
-/// interval reaching the horizon is the final one. Ignored until fixed.
+/// interval reaching the horizon is the final one.
 #[test]
-#[ignore = "bug: a late poll past the horizon yields an unanswerable non-final measurement"]
 fn a_deadline_polled_after_the_horizon_ends_the_run() {
     let spec = spec(0);
     let mut p = WallPlantLogic::new(&spec);
