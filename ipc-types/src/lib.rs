@@ -164,6 +164,9 @@ mod tests {
         assert_eq!(size_of::<Header>(), 16);
         assert_eq!(size_of::<PoseSampleWire>(), 32);
         assert_eq!(size_of::<PlanSegmentWire>(), 24);
-        assert_eq!(size_of::<Status>(), 16 + 8 + 2 * 8 * COUNT_SLOTS);
+        assert_eq!(
+            size_of::<Status>(),
+            16 + 8 + 2 * 8 * COUNT_SLOTS + 8 * StatusEvent::COUNT
+        );
     }
 }

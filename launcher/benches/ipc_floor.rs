@@ -93,6 +93,9 @@ impl Config {
     }
 }
 
+/// A configuration and where it runs (`None`: unpinned).
+type Case = (Config, Option<usize>);
+
 /// One measurement: the per-update intervals (ns) after the warm-up, and wall times.
 struct Measured {
     intervals: Vec<u64>,
@@ -111,8 +114,8 @@ fn floor_and_pipeline(work: &Path) -> Result<()> {
     );
     let configs = [Config::Ring, Config::RingMonitor, Config::Pipeline];
     let pins = [None, Some(cpu)];
-    // results[(config, pin)] = one Measured per repetition.
-    let mut results: Vec<((Config, Option<usize>), Vec<Measured>)> = Vec::new();
+    // One Measured per repetition of each (configuration, pinning).
+    let mut results: Vec<(Case, Vec<Measured>)> = Vec::new();
     for c in configs {
         for p in pins {
             results.push(((c, p), Vec::new()));

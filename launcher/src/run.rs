@@ -155,9 +155,6 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
             .arg(args.clock.name())
             .arg("--speed")
             .arg(args.speed.to_string());
-        if let Some(cpu) = cpu {
-            crate::supervise::pin_to_cpu(&mut cmd, cpu);
-        }
         group.spawn(service.name(), cmd)?;
     }
 
@@ -189,6 +186,11 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
             }
         })?;
         if !started && ready.iter().all(|r| *r) {
+            // Pinned for the run only: the services start up (and later shut down) in
+            // parallel on every core, then run the lockstep loop on one.
+            if cpu.is_some() {
+                group.set_affinity(cpu);
+            }
             started = true;
             control.publish(RunControl {
                 header: Header::at(0),
@@ -200,6 +202,9 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
             return Err(anyhow!("services did not all come up within {STARTUP_TIMEOUT:?}"));
         }
         if done[ServiceId::Monitor.code() as usize] {
+            if cpu.is_some() {
+                group.set_affinity(None);
+            }
             break None;
         }
     };

@@ -141,6 +141,32 @@ impl ProcessGroup {
         }
     }
 
+    /// Sets the CPU affinity of every child still running (of its main thread, which in the
+    /// services is the one that runs the event loop): `Some(cpu)` pins it to that core,
+    /// `None` lets it run on every core this process may use. Best effort: a child that has
+    /// just exited is skipped.
+    pub fn set_affinity(&self, cpu: Option<usize>) {
+        // SAFETY: a local cpu_set_t filled with CPU_SET, then sched_setaffinity on the pids of
+        // children we spawned and whose waiter has not reaped them yet.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            match cpu {
+                Some(cpu) => libc::CPU_SET(cpu, &mut set),
+                None => {
+                    for c in allowed_cpus() {
+                        libc::CPU_SET(c, &mut set);
+                    }
+                }
+            }
+            let alive = self.alive.lock().expect("lock");
+            for (i, (_, pid)) in self.pids.iter().enumerate() {
+                if alive[i] {
+                    libc::sched_setaffinity(*pid as i32, std::mem::size_of::<libc::cpu_set_t>(), &set);
+                }
+            }
+        }
+    }
+
     /// Sends `signal` to every child still running.
     pub fn signal_all(&self, signal: i32) {
         let alive = self.alive.lock().expect("lock");

@@ -122,8 +122,9 @@ fn wild_float() -> impl Strategy<Value = f64> {
 }
 
 fn wild_int() -> impl Strategy<Value = i64> {
-    // No values between a few thousand and u32::MAX: an eight's `laps` in that range asks for
-    // billions of segments, an unbounded allocation (see the `laps` test below).
+    // No values between a few thousand and u32::MAX: an eight's `laps` in that range used to
+    // ask for billions of segments (see the `laps` test below); kept out so that a regression
+    // fails that test instead of exhausting memory.
     prop_oneof![
         Just(i64::MIN),
         Just(i64::MAX),
@@ -491,12 +492,11 @@ proptest! {
 
     /// An accepted scenario's short run reports only finite numbers.
     ///
-    /// BUG (core, scenario validation): values are checked to be finite but not bounded, so
-    /// a finite start pose, reference or gain large enough that `d²` or `V` overflows is
-    /// accepted and the report carries NaN or inf (serialised as `null` in JSON). Minimal
-    /// inputs: [`huge_start_position_leaks_nan_into_the_report`],
-    /// [`huge_gains_leak_nan_and_inf_into_the_report`] (random cases find it in about 1 of
-    /// 130). Ignored until the core bounds magnitudes.
+    /// Found a bug (core, scenario validation), since fixed: values were checked to be finite
+    /// but not bounded, so a finite start pose, reference or gain large enough that `d²` or
+    /// `V` overflows was accepted and the report carried NaN or inf (`null` in JSON); random
+    /// cases found it in about 1 of 130. Minimal inputs: [`huge_start_position_is_rejected`],
+    /// [`huge_gains_are_rejected`].
     #[test]
     fn accepted_scenarios_report_only_finite_numbers(text in mutated_scenario()) {
         if let Some(Ok(s)) = load(&text)? {
@@ -515,13 +515,11 @@ proptest! {
     /// least 1 ns and has finite velocities (what `ipc_types::convert::plan_from_wire`
     /// demands), and its path stays finite.
     ///
-    /// BUG (core, `shapes::eight`): the arcs' duration and turn rate are derived from
-    /// `radius` and `speed` without checking the result, so an accepted eight can have arcs of
-    /// 0 ns (they round to zero, or `from_seconds` overflows and falls back to 0) and an
-    /// infinite turn rate (`speed / radius` overflows). The simulator skips such arcs; the
-    /// plan message is refused by every service, and the five-process run never starts
-    /// moving. Random cases reach it only now and then; the minimal inputs are in
-    /// [`eight_with_a_huge_or_tiny_radius_compiles_to_an_invalid_plan`]. Ignored until fixed.
+    /// Guards a bug (core, `shapes::eight`), since fixed: the arcs' duration and turn rate
+    /// were derived from `radius` and `speed` unchecked, so an accepted eight could have arcs
+    /// of 0 ns and an infinite turn rate, a plan every service refuses on the wire. Random
+    /// cases reach it only now and then; the minimal inputs are in
+    /// [`eight_with_a_huge_or_tiny_radius_compiles_to_an_invalid_plan`].
     #[test]
     fn accepted_scenarios_compile_to_valid_plans(text in mutated_scenario()) {
         if let Some(Ok(s)) = load(&text)? {
@@ -546,10 +544,9 @@ fn preset_with(name: &str, from: &str, to: &str) -> String {
     text.replacen(from, to, 1)
 }
 
-/// BUG (core, `plan.rs` `Plan::new` / `shapes::eight`): `from_toml` panics (debug builds;
-/// release wraps to a negative total duration) on an eight of radius 1e9 m: each of its 8
-/// arcs lasts 3.9e18 ns and their sum overflows i64. Expected: `Err(Invalid)` naming
-/// `reference.radius` (or the path's total duration).
+/// Was a bug (core, `Plan::new` / `shapes::eight`): `from_toml` panicked (debug builds;
+/// release wrapped to a negative total duration) on an eight of radius 1e9 m: each of its 8
+/// arcs lasts 3.9e18 ns and their sum overflows i64. Now an `Err`.
 #[test]
 fn eight_with_a_huge_radius_is_rejected_not_a_panic() {
     let text = preset_with("paper-experiment", "radius = 2.0", "radius = 1e9");
@@ -557,8 +554,8 @@ fn eight_with_a_huge_radius_is_rejected_not_a_panic() {
     assert!(matches!(r, Ok(Err(_))), "{r:?}");
 }
 
-/// BUG (core, same overflow): two explicit segments of 5e9 s each, both valid durations
-/// alone, sum past i64::MAX ns and `from_toml` panics.
+/// Was a bug (core, same overflow): two explicit segments of 5e9 s each, both valid
+/// durations alone, sum past i64::MAX ns and `from_toml` panicked. Now an `Err`.
 #[test]
 fn segments_summing_past_292_years_are_rejected_not_a_panic() {
     let mut doc: Table = preset("paper-track").unwrap().to_toml().parse().unwrap();
@@ -573,11 +570,10 @@ fn segments_summing_past_292_years_are_rejected_not_a_panic() {
     assert!(matches!(r, Ok(Err(_))), "{r:?}");
 }
 
-/// BUG (core, scenario validation): `reference.laps` has no upper bound. `laps = 4294967295`
-/// asks `shapes::eight` for 3.4e10 segments (over 800 GB) inside `from_toml`, which
-/// allocates until the process is killed. This test uses `laps = 1_000_000` (2e6 segments,
-/// harmless) and expects a refusal; the bound is for the lead to choose (e.g. at most 10^6
-/// segments in total, as `arcs_per_loop` is already capped at 10000).
+/// Was a bug (core, scenario validation): `reference.laps` had no upper bound;
+/// `laps = 4294967295` asked `shapes::eight` for 3.4e10 segments (over 800 GB) inside
+/// `from_toml`, which allocated until the process was killed. Tested with
+/// `laps = 1_000_000` (2e6 segments, harmless even if it were accepted).
 #[test]
 fn eight_with_absurd_laps_is_rejected() {
     let text = preset_with("paper-experiment", "laps = 1", "laps = 1000000");
@@ -615,10 +611,11 @@ fn huge_gains_are_rejected() {
     }
 }
 
-/// BUG (core, `shapes::eight`): `radius = 1e10` (arcs of 3.9e19 ns do not fit `from_seconds`,
-/// which falls back to 0) and `radius = 1e-12` (arcs of 0.004 ns round to 0) compile to arcs
-/// of 0 ns; `radius = 1e-310` (subnormal, > 0) also gives `w = speed / radius = inf`. Each is
-/// accepted by `from_toml`. Expected: `Err(Invalid)` naming `reference.radius`.
+/// Was a bug (core, `shapes::eight`): `radius = 1e10` (arcs of 3.9e19 ns do not fit
+/// `from_seconds`, which falls back to 0) and `radius = 1e-12` (arcs of 0.004 ns round to 0)
+/// compiled to arcs of 0 ns; `radius = 1e-310` (subnormal, > 0) also gave
+/// `w = speed / radius = inf`. Each was accepted by `from_toml`; now refused, or (if
+/// accepted) a valid plan.
 #[test]
 fn eight_with_a_huge_or_tiny_radius_compiles_to_an_invalid_plan() {
     for radius in ["1e10", "1e-12", "1e-310"] {

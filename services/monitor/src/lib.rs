@@ -690,6 +690,7 @@ mod tests {
             PublisherCounts {
                 uplink: Some(4),
                 downlink: Some(0),
+                ..Default::default()
             },
         );
         // Seq 2 skipped (a gap), seq 4 never arrived (the plant says it sent 4).
@@ -700,6 +701,7 @@ mod tests {
             PublisherCounts {
                 uplink: Some(2),
                 downlink: Some(0),
+                ..Default::default()
             },
         );
         assert_eq!(clean.channel.unaccounted_publishes, 1);

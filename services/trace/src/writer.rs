@@ -51,11 +51,7 @@ impl Default for TraceWriterOptions {
         Self {
             chunk_size: 256 * 1024,
             max_chunk_age: Some(Duration::from_secs(1)),
-            compression: match std::env::var("STC_EXP_COMP").as_deref() {
-                Ok("none") => TraceCompression::None,
-                Ok("lz4") => TraceCompression::Lz4,
-                _ => TraceCompression::Zstd,
-            },
+            compression: TraceCompression::Zstd,
         }
     }
 }
