@@ -147,10 +147,14 @@ fn slice_of_100k_samples_round_trips_intact() {
     let ready = Arc::new(AtomicBool::new(false));
 
     let ns_p = ns.clone();
+    let ready_p = Arc::clone(&ready);
     let publisher = thread::spawn(move || -> Result<()> {
         let rt = Runtime::new("test-plant", ns_p)?;
         let mut gt = rt.slice_publisher::<GroundTruthHeader>()?;
         assert!(rt.wait_for_subscribers(&gt, 1, CONNECT)?);
+        // Publish only once the subscriber has connected to this publisher (as the services
+        // do before they announce Ready): before that iceoryx2 may drop samples.
+        wait_flag(&ready_p);
         for (k, len) in LENS.iter().enumerate() {
             let samples: Vec<PoseSampleWire> = (0..*len).map(pose).collect();
             let header = GroundTruthHeader {
@@ -170,7 +174,8 @@ fn slice_of_100k_samples_round_trips_intact() {
         let mut gt = rt.slice_subscriber::<GroundTruthHeader>()?;
         let mut reactor = Reactor::new()?;
         reactor.attach(&gt)?;
-        ready.store(true, Ordering::Relaxed);
+        assert!(rt.wait_for_publishers(&gt, 1, CONNECT)?);
+        ready.store(true, Ordering::SeqCst);
         let mut k = 0usize;
         while k < LENS.len() {
             match reactor.wait(Some(STALL))? {
@@ -203,13 +208,17 @@ fn blocking_back_pressure_loses_nothing() {
     let total = 10 * buffer as u64;
     let ns = unique_ns("backpressure");
     let draining = Arc::new(AtomicBool::new(false));
+    let connected = Arc::new(AtomicBool::new(false));
 
     let ns_p = ns.clone();
     let draining_p = Arc::clone(&draining);
+    let connected_p = Arc::clone(&connected);
     let publisher = thread::spawn(move || -> Result<()> {
         let rt = Runtime::new("test-bp-pub", ns_p)?;
         let mut p = rt.publisher::<Measurement>()?;
         assert!(rt.wait_for_subscribers(&p, 1, CONNECT)?);
+        // Back-pressure holds only once the subscriber has connected to this publisher.
+        wait_flag(&connected_p);
         for i in 1..=total {
             p.publish(Measurement {
                 header: Header::at(i as i64),
@@ -235,6 +244,7 @@ fn blocking_back_pressure_loses_nothing() {
         reactor.attach(&s)?;
         // Back-pressure holds only once the subscriber has connected to the publisher.
         assert!(rt.wait_for_publishers(&s, 1, CONNECT)?);
+        connected.store(true, Ordering::SeqCst);
         // Let the publisher fill the buffer and block.
         thread::sleep(Duration::from_millis(300));
         draining.store(true, Ordering::SeqCst);
@@ -551,4 +561,13 @@ fn dead_node_is_cleaned_up_after_sigkill() {
     assert!(rt.wait_for_subscribers(&p, 1, CONNECT).unwrap());
     p.publish(Measurement::default()).unwrap();
     assert_eq!(s.try_recv().unwrap().unwrap().header.seq, 1);
+}
+
+/// Waits (at most `CONNECT`) until another thread of the test raises `flag`.
+fn wait_flag(flag: &AtomicBool) {
+    let deadline = std::time::Instant::now() + CONNECT;
+    while !flag.load(Ordering::SeqCst) {
+        assert!(std::time::Instant::now() < deadline, "the other side never got ready");
+        thread::sleep(Duration::from_millis(1));
+    }
 }
