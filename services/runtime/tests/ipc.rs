@@ -567,7 +567,10 @@ fn dead_node_is_cleaned_up_after_sigkill() {
 fn wait_flag(flag: &AtomicBool) {
     let deadline = std::time::Instant::now() + CONNECT;
     while !flag.load(Ordering::SeqCst) {
-        assert!(std::time::Instant::now() < deadline, "the other side never got ready");
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the other side never got ready"
+        );
         thread::sleep(Duration::from_millis(1));
     }
 }
