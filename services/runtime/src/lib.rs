@@ -238,22 +238,6 @@ impl Runtime {
     }
 }
 
-/// Lets the calling thread run on every core the process's cpuset allows (the kernel keeps
-/// the mask within it), e.g. a helper thread of a process that was pinned to one core.
-pub fn allow_every_core() -> std::io::Result<()> {
-    // SAFETY: sched_setaffinity on the calling thread (pid 0) with a local, fully set mask.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        for cpu in 0..libc::CPU_SETSIZE as usize {
-            libc::CPU_SET(cpu, &mut set);
-        }
-        if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
-            return Err(std::io::Error::last_os_error());
-        }
-    }
-    Ok(())
-}
-
 /// Sets the nice value of the calling thread only (Linux: `setpriority` on the thread id);
 /// raising it (lower priority) needs no privilege.
 pub fn set_thread_nice(nice: i32) -> std::io::Result<()> {

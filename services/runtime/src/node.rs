@@ -10,14 +10,29 @@ use ipc_types::Svc;
 ///
 /// It is iceoryx2's default configuration (prefix `iox2_`, dead-node cleanup on node creation
 /// and service open) made explicit; runs are separated by the service names' name space, not
-/// by the prefix, so the launcher and the services always see each other.
+/// by the prefix, so the launcher and the services always see each other. One change: the
+/// node and service description files go under [`ICEORYX_ROOT`] on the shared-memory tmpfs
+/// (where iceoryx2 keeps the shared memory itself) instead of `/tmp/iceoryx2/`, when
+/// `/dev/shm` exists.
 pub fn iceoryx_config() -> Config {
     let mut config = Config::default();
     config.global.node.cleanup_dead_nodes_on_creation = true;
     config.global.node.cleanup_dead_nodes_on_destruction = true;
     config.global.service.cleanup_dead_nodes_on_open = true;
+    if std::path::Path::new("/dev/shm").is_dir() {
+        if let Ok(root) = Path::new(ICEORYX_ROOT.as_bytes()) {
+            config.global.set_root_path(&root);
+        }
+    }
     config
 }
+
+/// Where every process keeps iceoryx2's node and service description files (see
+/// [`iceoryx_config`]). Each process of a run creates, locks, `fsync`s and removes dozens of
+/// them (about 35 `fsync`s per process at start-up); on a disk file system that was half of a
+/// short run's wall time (a 4-update run: 86 → 44 ms, a Lyapunov run 211 → 160 ms;
+/// BENCHMARKS.md). They describe live processes only, so a tmpfs, emptied at reboot, suits them.
+pub const ICEORYX_ROOT: &str = "/dev/shm/iceoryx2/";
 
 /// iceoryx2 falls back to its *global* config (looked up in files, with a "No config file was
 /// loaded" warning) when it cleans up a dead node whose details are gone. Initialise that
@@ -26,9 +41,25 @@ fn init_global_config_quietly() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         set_log_level(LogLevel::Fatal);
+        // Make that global config ours (its root path, ICEORYX_ROOT), so that such a cleanup
+        // looks where the dead node's files are. iceoryx2 takes a global config only from a
+        // file: write ours to a file of this process, load it, remove it.
+        let _ = setup_global_config(&iceoryx_config());
         let _ = Config::global_config();
         set_iceoryx_log_level();
     });
+}
+
+fn setup_global_config(config: &Config) -> Option<()> {
+    let text = toml::to_string(config).ok()?;
+    let path = std::env::temp_dir().join(format!("stc-iceoryx2-config-{}.toml", std::process::id()));
+    std::fs::write(&path, text).ok()?;
+    let loaded = path
+        .to_str()
+        .and_then(|p| FilePath::new(p.as_bytes()).ok())
+        .map(|file| Config::setup_global_config_from_file(&file).is_ok());
+    let _ = std::fs::remove_file(&path);
+    loaded.filter(|ok| *ok).map(|_| ())
 }
 
 /// iceoryx2's default log level when `RUST_LOG` says nothing that applies to it.
@@ -199,5 +230,17 @@ mod tests {
             LogLevel::Trace
         );
         assert_eq!(iceoryx_level_for_filter(Some("off")), LogLevel::Fatal);
+    }
+
+    #[test]
+    fn the_global_config_is_ours() {
+        init_global_config_quietly();
+        assert_eq!(Config::global_config(), &iceoryx_config());
+        if std::path::Path::new("/dev/shm").is_dir() {
+            assert_eq!(
+                iceoryx_config().global.root_path().to_string(),
+                ICEORYX_ROOT.to_string()
+            );
+        }
     }
 }
