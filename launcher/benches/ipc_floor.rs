@@ -110,7 +110,7 @@ fn floor_and_pipeline(work: &Path) -> Result<()> {
     println!("\n## IPC floor and pipeline cost: interval between consecutive measurement publishes");
     println!(
         "{UPDATES} updates per measurement, first {WARMUP} left out, {REPEATS} repetitions, interleaved; \
-         pinned = every process on core {cpu}"
+         pinned = the ring's processes on core {cpu}, and `stc run --cpu {cpu}` (its default)"
     );
     let configs = [Config::Ring, Config::RingMonitor, Config::Pipeline];
     let pins = [None, Some(cpu)];

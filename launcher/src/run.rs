@@ -32,10 +32,11 @@ pub struct RunArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
-    /// Pin all five services to this CPU core [default with --clock sim: the first core this
-    /// command may run on; with --clock wall: no pinning]. In sim mode the services work
-    /// strictly one after another, and a wake-up on the same core costs about half as much as
-    /// one that crosses cores, so one core runs faster than several (see BENCHMARKS.md).
+    /// Pin the five services' event loops to this CPU core while the run lasts (start-up and
+    /// shut-down use every core) [default with --clock sim: the first core this command may
+    /// run on; with --clock wall: no pinning]. In sim mode the services work strictly one
+    /// after another, and a wake-up on the same core costs about half as much as one that
+    /// crosses cores, so one core runs the loop faster than several (see BENCHMARKS.md).
     #[arg(long, value_name = "N", conflicts_with = "no_pin")]
     pub cpu: Option<usize>,
     /// Do not pin the services: let them run on any core (e.g. for several runs at once,
@@ -161,6 +162,7 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
     let mut ready = [false; 5];
     let mut done = [false; 5];
     let mut started = false;
+    let mut pinned = false;
     let started_at = Instant::now();
     let failure = loop {
         if let Some(exit) = group.next_exit(Duration::ZERO) {
@@ -190,6 +192,7 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
             // parallel on every core, then run the lockstep loop on one.
             if cpu.is_some() {
                 group.set_affinity(cpu);
+                pinned = true;
             }
             started = true;
             control.publish(RunControl {
@@ -201,10 +204,13 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
             stop(&mut control, &group);
             return Err(anyhow!("services did not all come up within {STARTUP_TIMEOUT:?}"));
         }
+        // The loop is over once the plant has published its last interval: the monitor's and
+        // the trace writer's remaining work, and the shut-down, may use every core again.
+        if pinned && (done[ServiceId::Plant.code() as usize] || done[ServiceId::Monitor.code() as usize]) {
+            group.set_affinity(None);
+            pinned = false;
+        }
         if done[ServiceId::Monitor.code() as usize] {
-            if cpu.is_some() {
-                group.set_affinity(None);
-            }
             break None;
         }
     };

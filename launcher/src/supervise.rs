@@ -141,27 +141,41 @@ impl ProcessGroup {
         }
     }
 
-    /// Sets the CPU affinity of every child still running (of its main thread, which in the
-    /// services is the one that runs the event loop): `Some(cpu)` pins it to that core,
-    /// `None` lets it run on every core this process may use. Best effort: a child that has
-    /// just exited is skipped.
+    /// Sets the CPU affinity of every child still running. `Some(cpu)` pins each child's
+    /// main thread (in the services, the one that runs the event loop) to that core and moves
+    /// its other threads (the monitor's trace writer) to the other cores this process may use,
+    /// if there are any; `None` lets every thread run on every core this process may use.
+    /// Best effort: a child or thread that has just exited is skipped.
     pub fn set_affinity(&self, cpu: Option<usize>) {
-        // SAFETY: a local cpu_set_t filled with CPU_SET, then sched_setaffinity on the pids of
-        // children we spawned and whose waiter has not reaped them yet.
-        unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            match cpu {
-                Some(cpu) => libc::CPU_SET(cpu, &mut set),
-                None => {
-                    for c in allowed_cpus() {
-                        libc::CPU_SET(c, &mut set);
-                    }
-                }
+        let allowed = allowed_cpus();
+        let all = cpu_set(&allowed);
+        let (main, helpers) = match cpu {
+            Some(cpu) => {
+                let others: Vec<usize> = allowed.iter().copied().filter(|c| *c != cpu).collect();
+                let main = cpu_set(&[cpu]);
+                let helpers = if others.is_empty() { main } else { cpu_set(&others) };
+                (main, helpers)
             }
-            let alive = self.alive.lock().expect("lock");
-            for (i, (_, pid)) in self.pids.iter().enumerate() {
-                if alive[i] {
-                    libc::sched_setaffinity(*pid as i32, std::mem::size_of::<libc::cpu_set_t>(), &set);
+            None => (all, all),
+        };
+        let alive = self.alive.lock().expect("lock");
+        for (i, (_, pid)) in self.pids.iter().enumerate() {
+            if !alive[i] {
+                continue;
+            }
+            let tids: Vec<u32> = std::fs::read_dir(format!("/proc/{pid}/task"))
+                .map(|dir| {
+                    dir.flatten()
+                        .filter_map(|e| e.file_name().to_str()?.parse().ok())
+                        .collect()
+                })
+                .unwrap_or_else(|_| vec![*pid]);
+            for tid in tids {
+                let set = if tid == *pid { &main } else { &helpers };
+                // SAFETY: sched_setaffinity on a thread of a child we spawned and whose waiter
+                // has not reaped it yet, with a fully initialised cpu_set_t.
+                unsafe {
+                    libc::sched_setaffinity(tid as i32, std::mem::size_of::<libc::cpu_set_t>(), set);
                 }
             }
         }
@@ -228,6 +242,17 @@ pub fn allowed_cpus() -> Vec<usize> {
         (0..libc::CPU_SETSIZE as usize)
             .filter(|&cpu| libc::CPU_ISSET(cpu, &set))
             .collect()
+    }
+}
+
+fn cpu_set(cpus: &[usize]) -> libc::cpu_set_t {
+    // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET writes within it.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for &c in cpus {
+            libc::CPU_SET(c, &mut set);
+        }
+        set
     }
 }
 

@@ -35,6 +35,16 @@ const LOST_WAKEUP_WATCHDOG: Duration = Duration::from_millis(10);
 /// How long to wait for messages the publishers say they sent before declaring them lost.
 const ACCOUNTING_GRACE: Duration = Duration::from_millis(500);
 
+/// Undoes the sim-mode priority drop once the run is over, so that finishing and shutting down
+/// are not starved by other load. Linux lets a thread raise its priority back only with
+/// CAP_SYS_NICE (as root, in CI); without it the monitor stays at nice 19, which only slows
+/// its last few milliseconds of work when other processes keep every core busy.
+fn restore_priority(ctx: &ServiceContext) {
+    if ctx.args.clock == ClockMode::Sim {
+        let _ = stc_harness::stc_runtime::set_thread_nice(0);
+    }
+}
+
 /// Accounts an uplink publish and traces it.
 fn account_measurement(m: &Measurement, logic: &mut MonitorLogic, items: &mut Vec<(i64, Record)>) {
     logic.on_measurement(m);
@@ -53,7 +63,7 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     let mut truth =
         SliceSubscriber::<GroundTruthHeader, PoseSampleWire>::open(&ctx.node, &ctx.ns, c.clone())?;
     let mut statuses = TopicSubscriber::<Status>::open(&ctx.node, &ctx.ns, c)?;
-    // The monitor is passive: it wakes once per update, when the plant publishes the
+    // The monitor is passive: it wakes at most once per update, when the plant publishes the
     // interval's ground truth — the last message of an update, after its measurement, control
     // output, prediction and command — and then drains every topic. The four per-update
     // topics are therefore not attached: iceoryx2 sends a wake-up datagram to a listener only
@@ -93,9 +103,9 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         // monitor is worth most when it takes the CPU only when the loop cannot use it: at the
         // lowest priority (this thread only; the trace writer keeps its own), it runs mostly
         // when the ground-truth back-pressure (8 intervals) holds the plant, and then drains
-        // those updates in one go instead of interleaving five wake-ups per update with the
-        // loop (2× the loop's throughput on one core; BENCHMARKS.md). Nothing it computes
-        // depends on when it runs.
+        // those updates in one go instead of interleaving with the loop (per update on one
+        // core: p50 26 → 16 µs, mean 32 → 25 µs; BENCHMARKS.md). Nothing it computes depends
+        // on when it runs.
         if let Err(e) = stc_harness::stc_runtime::set_thread_nice(MONITOR_NICE) {
             tracing::debug!("monitor: cannot lower its priority: {e}");
         }
@@ -253,16 +263,12 @@ pub fn run(args: ServiceArgs) -> Result<()> {
             let all_seen = claims.uplink == Some(up.publishes) && claims.downlink == Some(down.publishes);
             let grace_over = grace_deadline.is_some_and(|d| Instant::now() >= d);
             if all_seen || grace_over {
+                restore_priority(&ctx);
                 let summary = logic.summary(clock, claims);
                 let json = serde_json::to_value(&summary)?;
-                trace.write(vec![(spec.trigger.horizon, Record::Summary(json.clone()))])?;
-                // Everything is on disk before the launcher hears Done (and soon stops us).
-                trace.sync()?;
-                std::fs::write(
-                    out.join("summary.json"),
-                    serde_json::to_string_pretty(&json)? + "\n",
-                )
-                .context("writing summary.json")?;
+                // Written by the trace thread (which never lowered its priority), and on disk
+                // with everything before it before the launcher hears Done (and soon stops us).
+                trace.finish_run(spec.trigger.horizon, json, out.join("summary.json"))?;
                 finished = true;
                 ctx.announce(ServiceState::Done)?;
             } else if grace_deadline.is_none() {
@@ -273,6 +279,7 @@ pub fn run(args: ServiceArgs) -> Result<()> {
             grace_deadline = None;
         }
     }
+    restore_priority(&ctx);
     // Finalise the trace in every case (also when stopped early): what was recorded stays.
     trace.finish()?;
     Ok(())

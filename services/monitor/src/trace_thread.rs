@@ -1,14 +1,16 @@
 //! The monitor's trace writer on a thread of its own, so that serialising, compressing and
 //! writing the trace never delays the control loop.
 //!
-//! In sim mode the launcher pins every service to one core (lockstep: one process works at a
-//! time). The monitor's drain and bookkeeping stay there, but turning ~1.4 KB of JSON per
-//! update into zstd chunks is about a third of the monitor's work and comes in bursts (one
-//! 128 KiB zstd block every ~100 updates, ~0.2 ms): on the loop's core that burst is the
-//! loop's 99th percentile. This thread lets itself run on every core the machine allows, so on
-//! two or more cores it writes in parallel with the loop; on one core it is simply another
-//! thread. See BENCHMARKS.md.
+//! In sim mode the launcher pins the services' event loops to one core for the run (lockstep:
+//! one process works at a time). The monitor's drain and bookkeeping stay there, but turning
+//! ~1.4 KB of JSON per update into zstd chunks is about a third of the monitor's work and
+//! comes in bursts (one 128 KiB zstd block every ~100 updates, ~0.2 ms): on the loop's core
+//! that burst is the loop's 99th percentile. The launcher pins only each service's main thread
+//! to the loop's core and moves other threads, this one, to the other cores: on two or more
+//! cores it writes in parallel with the loop; on one core it is simply another thread. See
+//! BENCHMARKS.md.
 
+use std::path::PathBuf;
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::thread::JoinHandle;
 
@@ -26,6 +28,9 @@ enum Job {
     Flush,
     /// Answer once everything before has been written.
     Sync(SyncSender<()>),
+    /// Write the run's summary: as the trace's last record, at this log time, and as a
+    /// pretty-printed JSON file.
+    Summary(i64, serde_json::Value, PathBuf),
 }
 
 /// A [`TraceWriter`] running on its own thread; the same calls, asynchronous.
@@ -88,6 +93,13 @@ impl TraceThread {
         }
     }
 
+    /// Writes the run's summary to the trace and to `path` (pretty JSON) and waits until it
+    /// and everything before it are written.
+    pub fn finish_run(&mut self, log_time: i64, summary: serde_json::Value, path: PathBuf) -> Result<()> {
+        self.send(Job::Summary(log_time, summary, path))?;
+        self.sync()
+    }
+
     /// Writes what is queued, finishes the file ([`TraceWriter::finish`]) and ends the thread.
     pub fn finish(mut self) -> Result<()> {
         self.join()
@@ -110,9 +122,6 @@ impl Drop for TraceThread {
 }
 
 fn run(mut writer: TraceWriter, jobs: Receiver<Job>) -> Result<()> {
-    if let Err(e) = stc_harness::stc_runtime::allow_every_core() {
-        tracing::debug!("trace writer: cannot widen the CPU affinity: {e}");
-    }
     for job in jobs {
         match job {
             Job::Write(items) => {
@@ -123,6 +132,11 @@ fn run(mut writer: TraceWriter, jobs: Receiver<Job>) -> Result<()> {
             Job::Flush => writer.flush()?,
             Job::Sync(done) => {
                 let _ = done.send(());
+            }
+            Job::Summary(t, json, path) => {
+                let text = serde_json::to_string_pretty(&json)? + "\n";
+                writer.write(&Record::Summary(json), t)?;
+                std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
             }
         }
     }
