@@ -120,6 +120,99 @@ pub fn arc_with_heading(start: Pose, sin_t: f64, cos_t: f64, u: Velocity, tau: f
     }
 }
 
+/// A point of a held-input arc: the pose and the sine and cosine of its heading.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArcPoint {
+    /// The pose.
+    pub pose: Pose,
+    /// `sin θ` of the pose's heading.
+    pub sin_theta: f64,
+    /// `cos θ` of the pose's heading.
+    pub cos_theta: f64,
+}
+
+impl ArcPoint {
+    /// The point of a pose, computing its heading's sine and cosine.
+    #[inline]
+    pub fn of(pose: Pose) -> Self {
+        let (sin_theta, cos_theta) = pose.theta.sin_cos();
+        Self {
+            pose,
+            sin_theta,
+            cos_theta,
+        }
+    }
+}
+
+/// Walks one held-input arc at evenly spaced instants `τ₀, τ₀ + h, τ₀ + 2h, …` without a
+/// `sin_cos` per point: each step adds the step's chord (a constant vector in the robot's
+/// frame) rotated by the current heading, and turns the heading's sine and cosine by `w h`.
+/// Every [`ArcWalk::RESYNC`] points the pose is recomputed exactly ([`arc`]), so rounding
+/// cannot accumulate: the walk stays within ~1e-12 m of the exact arc. The metric grid and
+/// the prediction scans evaluate arcs tens of thousands of times per run; this makes them cheap.
+#[derive(Clone, Debug)]
+pub struct ArcWalk {
+    start: Pose,
+    sin0: f64,
+    cos0: f64,
+    u: Velocity,
+    point: ArcPoint,
+    chord_along: f64,
+    chord_across: f64,
+    sin_step: f64,
+    cos_step: f64,
+    since_resync: u32,
+}
+
+impl ArcWalk {
+    /// Points between two exact recomputations.
+    pub const RESYNC: u32 = 256;
+
+    /// A walk from `start` (with `sin θ₀, cos θ₀`) under `u`, at `τ₀ = first` seconds, in
+    /// steps of `step` seconds.
+    pub fn new(start: Pose, sin0: f64, cos0: f64, u: Velocity, first: f64, step: f64) -> Self {
+        let turn = u.w * step;
+        let (s, c) = arc_factors(turn);
+        let (sin_step, cos_step) = turn.sin_cos();
+        Self {
+            start,
+            sin0,
+            cos0,
+            u,
+            point: ArcPoint::of(arc_with_heading(start, sin0, cos0, u, first)),
+            chord_along: u.v * step * s,
+            chord_across: u.v * step * c,
+            sin_step,
+            cos_step,
+            since_resync: 0,
+        }
+    }
+
+    /// The point at the current instant.
+    #[inline]
+    pub fn point(&self) -> ArcPoint {
+        self.point
+    }
+
+    /// Moves on by one step, to `tau` seconds (the caller's exact instant, `τ + h`).
+    #[inline]
+    pub fn advance_to(&mut self, tau: f64) {
+        self.since_resync += 1;
+        if self.since_resync == Self::RESYNC {
+            self.since_resync = 0;
+            self.point = ArcPoint::of(arc_with_heading(self.start, self.sin0, self.cos0, self.u, tau));
+            return;
+        }
+        let p = &mut self.point;
+        let (s, c) = (p.sin_theta, p.cos_theta);
+        p.pose.x += c * self.chord_along - s * self.chord_across;
+        p.pose.y += s * self.chord_along + c * self.chord_across;
+        p.pose.theta = wrap_angle(self.start.theta + self.u.w * tau);
+        p.sin_theta = s * self.cos_step + c * self.sin_step;
+        p.cos_theta = c * self.cos_step - s * self.sin_step;
+    }
+}
+
 /// The unicycle vector field: `(ẋ, ẏ, θ̇)` at `pose` under `u`.
 #[inline]
 pub fn unicycle_rate(pose: Pose, u: Velocity) -> (f64, f64, f64) {
@@ -214,6 +307,30 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn arc_walk_stays_on_the_exact_arc(
+            x in -50.0..50.0f64, y in -50.0..50.0f64, th in -PI..PI,
+            v in -2.0..2.0f64, w in -3.0..3.0f64, first in 0.0..1.0f64,
+        ) {
+            let start = Pose::new(x, y, th);
+            let u = Velocity::new(v, w);
+            let (s0, c0) = th.sin_cos();
+            let step_ns: i64 = 1_000_000;
+            let first_ns = (first * 1e9) as i64;
+            let tau = |k: i64| (first_ns + k * step_ns) as f64 / 1e9;
+            let mut walk = ArcWalk::new(start, s0, c0, u, tau(0), step_ns as f64 / 1e9);
+            for k in 0..3000 {
+                if k > 0 {
+                    walk.advance_to(tau(k));
+                }
+                let p = walk.point();
+                let exact = arc(start, u, tau(k));
+                prop_assert!(pose_close(p.pose, exact, 1e-11), "k {k}: {:?} vs {exact:?}", p.pose);
+                prop_assert!((p.sin_theta - exact.theta.sin()).abs() < 1e-12);
+                prop_assert!((p.cos_theta - exact.theta.cos()).abs() < 1e-12);
+            }
+        }
+
         #[test]
         fn exact_arc_matches_rk4_at_fine_steps(
             x in -50.0..50.0f64, y in -50.0..50.0f64, th in -PI..PI,

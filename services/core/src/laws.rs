@@ -25,6 +25,10 @@ pub struct ErrorCoords {
     pub alpha: f64,
     /// Heading error `θ_r − θ_c` (rad).
     pub e_theta: f64,
+    /// `sin α` (0 where α is set to 0).
+    pub sin_alpha: f64,
+    /// `cos α` (1 where α is set to 0).
+    pub cos_alpha: f64,
 }
 
 /// Error coordinates of `robot` with respect to `reference` (eqs. 2–3), angles wrapped to
@@ -33,19 +37,53 @@ pub struct ErrorCoords {
 /// multiplied by `d`, so only `d = 0` itself is singular).
 #[inline]
 pub fn error_coords(robot: Pose, reference: Pose, alpha_zero_radius: f64) -> ErrorCoords {
+    let (sin_theta, cos_theta) = robot.theta.sin_cos();
+    error_coords_with_heading(robot, sin_theta, cos_theta, reference, alpha_zero_radius)
+}
+
+/// [`error_coords`] with the robot's `sin θ_c, cos θ_c` already known (the prediction scans
+/// walk arcs that provide them). The bearing is taken in the robot's frame, so `sin α` and
+/// `cos α` come out of the same rotation as α, without a `sin_cos` of their own.
+#[inline]
+pub fn error_coords_with_heading(
+    robot: Pose,
+    sin_theta: f64,
+    cos_theta: f64,
+    reference: Pose,
+    alpha_zero_radius: f64,
+) -> ErrorCoords {
+    let (d, along, across) = bearing(robot, sin_theta, cos_theta, reference);
+    let e_theta = wrap_angle(reference.theta - robot.theta);
+    if d <= alpha_zero_radius || d == 0.0 {
+        return ErrorCoords {
+            d,
+            alpha: 0.0,
+            e_theta,
+            sin_alpha: 0.0,
+            cos_alpha: 1.0,
+        };
+    }
+    ErrorCoords {
+        d,
+        alpha: wrap_angle(across.atan2(along)),
+        e_theta,
+        sin_alpha: across / d,
+        cos_alpha: along / d,
+    }
+}
+
+/// The reference point seen from the robot: its distance `d` and its coordinates in the
+/// robot's frame, `(d cos α, d sin α)` (before α is set to 0 near the reference).
+#[inline]
+pub fn bearing(robot: Pose, sin_theta: f64, cos_theta: f64, reference: Pose) -> (f64, f64, f64) {
     let ex = reference.x - robot.x;
     let ey = reference.y - robot.y;
     let d = (ex * ex + ey * ey).sqrt();
-    let alpha = if d <= alpha_zero_radius || d == 0.0 {
-        0.0
-    } else {
-        wrap_angle(ey.atan2(ex) - robot.theta)
-    };
-    ErrorCoords {
+    (
         d,
-        alpha,
-        e_theta: wrap_angle(reference.theta - robot.theta),
-    }
+        ex * cos_theta + ey * sin_theta,
+        ey * cos_theta - ex * sin_theta,
+    )
 }
 
 /// Gains of the approach law (Section 4.1).
@@ -78,7 +116,7 @@ pub fn approach_control(g: &ApproachGains, e: ErrorCoords, arrival_tolerance: f6
     if e.d < arrival_tolerance {
         return Velocity::ZERO;
     }
-    let (sin_a, cos_a) = e.alpha.sin_cos();
+    let (sin_a, cos_a) = (e.sin_alpha, e.cos_alpha);
     Velocity {
         v: g.k_v1 * cos_a * e.d,
         w: g.k_w1 * e.alpha + g.k_v1 * cos_a * sin_a,
@@ -97,7 +135,7 @@ fn sin_alpha_over_d(e: ErrorCoords) -> f64 {
     if e.alpha == 0.0 {
         0.0
     } else {
-        e.alpha.sin() / e.d
+        e.sin_alpha / e.d
     }
 }
 
@@ -105,23 +143,21 @@ fn sin_alpha_over_d(e: ErrorCoords) -> f64 {
 /// `V̇ = −λ d v cos α + α (−w + v sin α / d)`.
 #[inline]
 pub fn approach_lyapunov_rate(g: &ApproachGains, e: ErrorCoords, u: Velocity) -> f64 {
-    let (sin_a, cos_a) = e.alpha.sin_cos();
-    let sin_over_d = if e.alpha == 0.0 { 0.0 } else { sin_a / e.d };
-    -g.lambda * e.d * u.v * cos_a + e.alpha * (-u.w + u.v * sin_over_d)
+    -g.lambda * e.d * u.v * e.cos_alpha + e.alpha * (-u.w + u.v * sin_alpha_over_d(e))
 }
 
 /// The approach law's closed-loop Lyapunov rate, eq. (24) with the factor λ:
 /// `V̇ = −λ K_v1 d² cos²α − K_w1 α²`.
 #[inline]
 pub fn approach_closed_loop_rate(g: &ApproachGains, e: ErrorCoords) -> f64 {
-    let c = e.alpha.cos();
+    let c = e.cos_alpha;
     -g.lambda * g.k_v1 * e.d * e.d * c * c - g.k_w1 * e.alpha * e.alpha
 }
 
 /// The polar error dynamics of the approach problem (eq. 19): `(ḋ, α̇)` under `u`.
 #[inline]
 pub fn approach_error_rate(e: ErrorCoords, u: Velocity) -> [f64; 2] {
-    [-u.v * e.alpha.cos(), -u.w + u.v * sin_alpha_over_d(e)]
+    [-u.v * e.cos_alpha, -u.w + u.v * sin_alpha_over_d(e)]
 }
 
 /// Quantities of the tracking law that depend on the geometry only (eqs. 27–28): the desired
@@ -227,7 +263,7 @@ pub fn tracking_lyapunov_and_rate(
 /// `V̇ = −K_v2 d² − K_w2 (K_v2 d sin α + v_r sin e_θ)²`.
 #[inline]
 pub fn tracking_closed_loop_rate(g: &TrackingGains, e: ErrorCoords, v_r: f64) -> f64 {
-    let across = g.k_v2 * e.d * e.alpha.sin() + v_r * e.e_theta.sin();
+    let across = g.k_v2 * e.d * e.sin_alpha + v_r * e.e_theta.sin();
     -g.k_v2 * e.d * e.d - g.k_w2 * across * across
 }
 
@@ -238,7 +274,7 @@ pub fn tracking_error_rate(e: ErrorCoords, u: Velocity, reference: Velocity) -> 
     let (s_ae, c_ae) = (e.alpha - e.e_theta).sin_cos();
     let ref_term = if e.d == 0.0 { 0.0 } else { reference.v * s_ae / e.d };
     [
-        -u.v * e.alpha.cos() + reference.v * c_ae,
+        -u.v * e.cos_alpha + reference.v * c_ae,
         -u.w + u.v * s_over_d - ref_term,
         reference.w - u.w,
     ]

@@ -1,7 +1,7 @@
 //! The robot as the simulator and the plant service see it: a pose that holds each command
 //! exactly (arcs) between updates, sampled on the metric grid for ground truth.
 
-use crate::kinematics::{arc_with_heading, Pose, Velocity};
+use crate::kinematics::{arc_with_heading, wrap_angle, ArcWalk, Pose, Velocity};
 use crate::time::{to_seconds, Nanos};
 
 /// One ground-truth sample of the robot's pose.
@@ -39,8 +39,9 @@ impl IdealPlant {
     /// Holds `u` from the plant's current time until `until`, appending the ground-truth
     /// samples on the metric grid (multiples of `grid`) in `[now, until)` to `samples`.
     ///
-    /// Every pose, sampled or final, is computed directly from the pose at the start of the
-    /// interval, so no error accumulates within an interval.
+    /// The final pose is the exact arc from the pose at the start of the interval; the
+    /// samples walk that same arc ([`ArcWalk`], within ~1e-13 m of it), so no error
+    /// accumulates within or across intervals.
     pub fn hold(&mut self, u: Velocity, until: Nanos, grid: Nanos, samples: &mut Vec<PoseSample>) {
         if until <= self.t {
             return;
@@ -49,12 +50,33 @@ impl IdealPlant {
         let t0 = self.t;
         let (sin0, cos0) = start.theta.sin_cos();
         let mut g = first_grid_point_at_or_after(t0, grid);
-        while g < until {
-            samples.push(PoseSample {
-                t: g,
-                pose: arc_with_heading(start, sin0, cos0, u, to_seconds(g - t0)),
-            });
+        if g < until {
+            let pose = if g == t0 {
+                Pose {
+                    theta: wrap_angle(start.theta),
+                    ..start
+                }
+            } else {
+                arc_with_heading(start, sin0, cos0, u, to_seconds(g - t0))
+            };
+            samples.push(PoseSample { t: g, pose });
             g += grid;
+        }
+        // The walk pays off from the second sample on (its set-up costs a few sin_cos).
+        if g < until {
+            samples.reserve(((until - g) / grid + 1) as usize);
+            let mut walk = ArcWalk::new(start, sin0, cos0, u, to_seconds(g - t0), to_seconds(grid));
+            loop {
+                samples.push(PoseSample {
+                    t: g,
+                    pose: walk.point().pose,
+                });
+                g += grid;
+                if g >= until {
+                    break;
+                }
+                walk.advance_to(to_seconds(g - t0));
+            }
         }
         self.pose = arc_with_heading(start, sin0, cos0, u, to_seconds(until - t0));
         self.t = until;

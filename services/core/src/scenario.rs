@@ -549,27 +549,42 @@ fn validate_channel(
 impl crate::realism::PlantRealism {
     /// Validates every value of the `[plant]` section.
     pub fn validated(self) -> Result<Self, ScenarioError> {
+        // Every rate is bounded like the reference's speeds, so that no draw or integration
+        // can overflow (a disturbance of f64::MAX m/s is not a disturbance).
+        let speed = |key: &str, v: f64| Check::at_most(key, Check::non_negative(key, v)?, MAX_SPEED);
         if let Some(l) = self.limits {
-            Check::positive("plant.limits.v_max", l.v_max)?;
-            Check::positive("plant.limits.w_max", l.w_max)?;
-            Check::positive("plant.limits.a_max", l.a_max)?;
-            Check::positive("plant.limits.alpha_max", l.alpha_max)?;
+            for (key, v) in [
+                ("plant.limits.v_max", l.v_max),
+                ("plant.limits.w_max", l.w_max),
+                ("plant.limits.a_max", l.a_max),
+                ("plant.limits.alpha_max", l.alpha_max),
+            ] {
+                Check::positive(key, v)?;
+                speed(key, v)?;
+            }
         }
         if let Some(tau) = self.servo_time_constant_s {
             Check::positive("plant.servo_time_constant_s", tau)?;
+            Check::duration("plant.servo_time_constant_s", tau)?;
         }
         if let Some(o) = self.odometry {
-            Check::non_negative("plant.odometry.position_sigma", o.position_sigma)?;
-            Check::non_negative("plant.odometry.heading_sigma", o.heading_sigma)?;
-            Check::finite("plant.odometry.scale_error", o.scale_error)?;
-            Check::finite("plant.odometry.heading_drift", o.heading_drift)?;
+            let sigma = |key: &str, v: f64| Check::at_most(key, Check::non_negative(key, v)?, MAX_DISTANCE_M);
+            sigma("plant.odometry.position_sigma", o.position_sigma)?;
+            sigma("plant.odometry.heading_sigma", o.heading_sigma)?;
+            if !(-1.0..=1.0).contains(&Check::finite("plant.odometry.scale_error", o.scale_error)?) {
+                return Err(invalid(
+                    "plant.odometry.scale_error",
+                    format!("must be a fraction between -1 and 1 (got {})", o.scale_error),
+                ));
+            }
+            Check::at_most("plant.odometry.heading_drift", o.heading_drift, MAX_SPEED)?;
         }
         if let Some(t) = self.safety_timeout_s {
             Check::duration("plant.safety_timeout_s", t)?;
         }
         if let Some(d) = self.disturbance {
-            Check::non_negative("plant.disturbance.v_max", d.v_max)?;
-            Check::non_negative("plant.disturbance.w_max", d.w_max)?;
+            speed("plant.disturbance.v_max", d.v_max)?;
+            speed("plant.disturbance.w_max", d.w_max)?;
             Check::duration("plant.disturbance.period_s", d.period_s)?;
         }
         Ok(self)

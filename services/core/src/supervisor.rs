@@ -1,9 +1,9 @@
 //! The controller's logic: the approach/tracking supervisor of Section 6 around the two laws.
 
-use crate::kinematics::{Pose, Velocity};
+use crate::kinematics::{ArcPoint, Pose, Velocity};
 use crate::laws::{
-    approach_control, approach_lyapunov, approach_lyapunov_rate, error_coords, tracking_control,
-    tracking_lyapunov_and_rate, ApproachGains, ReferenceState, TrackingGains,
+    approach_control, approach_lyapunov, approach_lyapunov_rate, error_coords, error_coords_with_heading,
+    tracking_control, tracking_lyapunov_and_rate, ApproachGains, ErrorCoords, ReferenceState, TrackingGains,
 };
 use crate::plan::Plan;
 use crate::time::Nanos;
@@ -143,6 +143,44 @@ pub fn lyapunov_and_rate_at(
     }
 }
 
+/// [`lyapunov_and_rate_at`] for a point of a walked arc, whose heading's sine and cosine
+/// are known (the prediction scans).
+#[inline]
+pub fn lyapunov_and_rate_at_point(
+    cfg: &ControllerConfig,
+    phase: Phase,
+    robot: ArcPoint,
+    reference: &ReferenceState,
+    u: Velocity,
+) -> (f64, f64) {
+    match phase {
+        Phase::Approaching => {
+            let e = approach_error_at_point(cfg, robot, reference);
+            (
+                approach_lyapunov(&cfg.approach, e),
+                approach_lyapunov_rate(&cfg.approach, e, u),
+            )
+        }
+        Phase::Tracking => tracking_lyapunov_and_rate(&cfg.tracking, robot.pose, reference, u),
+    }
+}
+
+/// The approach error coordinates of a point of a walked arc.
+#[inline]
+pub fn approach_error_at_point(
+    cfg: &ControllerConfig,
+    robot: ArcPoint,
+    reference: &ReferenceState,
+) -> ErrorCoords {
+    error_coords_with_heading(
+        robot.pose,
+        robot.sin_theta,
+        robot.cos_theta,
+        reference.pose,
+        cfg.arrival_tolerance_m,
+    )
+}
+
 /// The control law `K(ξ)` of a phase, for `robot` and an evaluated reference.
 #[inline]
 pub fn control_law(
@@ -227,8 +265,23 @@ impl Supervisor {
         }
         let context = self.context();
         let reference = context.reference(plan, t);
-        let u = control_law(&self.cfg, self.phase, measured, &reference);
-        let (lyapunov, lyapunov_rate) = lyapunov_and_rate_at(&self.cfg, self.phase, measured, &reference, u);
+        let (u, lyapunov, lyapunov_rate) = match self.phase {
+            // The error coordinates once for the law, V and V̇ (an atan2 and a sin_cos).
+            Phase::Approaching => {
+                let e = error_coords(measured, reference.pose, self.cfg.arrival_tolerance_m);
+                let u = approach_control(&self.cfg.approach, e, self.cfg.arrival_tolerance_m);
+                (
+                    u,
+                    approach_lyapunov(&self.cfg.approach, e),
+                    approach_lyapunov_rate(&self.cfg.approach, e, u),
+                )
+            }
+            Phase::Tracking => {
+                let u = tracking_control(&self.cfg.tracking, measured, &reference);
+                let (v, rate) = tracking_lyapunov_and_rate(&self.cfg.tracking, measured, &reference, u);
+                (u, v, rate)
+            }
+        };
         ControlDecision {
             u,
             phase: self.phase,

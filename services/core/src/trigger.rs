@@ -4,10 +4,16 @@
 //! plan, so it can predict the motion of robot and reference exactly (arcs, Remark 3) and find
 //! the first instant the rule fires: a scan at `scan_step`, then bisection to `resolution`.
 
-use crate::kinematics::{arc_with_heading, distance, Pose, Velocity};
-use crate::laws::{approach_error_rate, error_coords, tracking_error_rate};
+use crate::kinematics::{arc_with_heading, distance, ArcPoint, ArcWalk, Pose, Velocity};
+use crate::laws::{
+    approach_control, approach_error_rate, approach_lyapunov, approach_lyapunov_rate, bearing, error_coords,
+    tracking_error_rate, ErrorCoords,
+};
 use crate::plan::Plan;
-use crate::supervisor::{control_law, lyapunov_and_rate_at, ControllerConfig, Mode, Phase, PhaseContext};
+use crate::supervisor::{
+    approach_error_at_point, control_law, lyapunov_and_rate_at_point, ControllerConfig, Mode, Phase,
+    PhaseContext,
+};
 use crate::time::{to_seconds, Nanos};
 use serde::{Deserialize, Serialize};
 
@@ -146,19 +152,137 @@ enum Condition {
 
 impl Condition {
     #[inline]
-    fn holds(&self, m: &Motion, t: Nanos, robot: Pose) -> bool {
+    fn holds(&self, m: &Motion, t: Nanos, robot: ArcPoint) -> bool {
         let reference = m.ctx.reference(m.plan, t);
         match *self {
-            Condition::Lyapunov { v0 } => {
-                let (v, rate) = lyapunov_and_rate_at(m.cfg, m.ctx.phase, robot, &reference, m.u);
-                rate >= 0.0 && v >= v0
+            Condition::Lyapunov { v0 } => match m.ctx.phase {
+                Phase::Approaching => approach_lyapunov_rule(m.cfg, robot, &reference, m.u, v0),
+                Phase::Tracking => {
+                    let (v, rate) = lyapunov_and_rate_at_point(m.cfg, m.ctx.phase, robot, &reference, m.u);
+                    rate >= 0.0 && v >= v0
+                }
+            },
+            Condition::Error { threshold } => match m.ctx.phase {
+                Phase::Approaching => approach_error_rule(m.cfg, robot, &reference, m.u, threshold),
+                Phase::Tracking => {
+                    let k = control_law(m.cfg, m.ctx.phase, robot.pose, &reference);
+                    measurement_error_norm(m.cfg, m.ctx.phase, robot.pose, &reference, m.u, k) > threshold
+                }
+            },
+        }
+    }
+}
+
+/// The Lyapunov rule (9), `V̇ ≥ 0 ∧ V ≥ V0`, for the approach law at a point of the held-input
+/// arc — the same decision as evaluating V and V̇ exactly, but without α's `atan2` wherever
+/// bounds on α already decide it (most of a scan).
+///
+/// `sin α` and `cos α` are known without α (the bearing in the robot's frame), and
+/// `|s| ≤ asin|s| ≤ (π/2)|s|` bounds `|α|` (`asin|s|` when `cos α ≥ 0`, else `π − asin|s|`);
+/// the sign of α is that of `sin α`. So `V̇ = p + α q` and `V = ½λd² + ½α²` lie in known
+/// intervals. Only when an interval straddles its threshold (by more than a rounding slack
+/// far above the rounding of the exact evaluation) is α computed.
+#[inline]
+fn approach_lyapunov_rule(
+    cfg: &ControllerConfig,
+    robot: ArcPoint,
+    reference: &crate::laws::ReferenceState,
+    u: Velocity,
+    v0: f64,
+) -> bool {
+    let g = &cfg.approach;
+    let (d, along, across) = bearing(robot.pose, robot.sin_theta, robot.cos_theta, reference.pose);
+    if d > cfg.arrival_tolerance_m && across != 0.0 {
+        let (s, c) = (across / d, along / d);
+        let (abs_lo, abs_hi) = alpha_magnitude_bounds(s, c);
+        let p = -g.lambda * d * u.v * c;
+        // α q = |α| k, with k = sign(α) q.
+        let k = (-u.w + u.v * (s / d)) * s.signum();
+        let (t_lo, t_hi) = if k >= 0.0 {
+            (abs_lo * k, abs_hi * k)
+        } else {
+            (abs_hi * k, abs_lo * k)
+        };
+        let slack = 1e-9 * (p.abs() + std::f64::consts::PI * k.abs());
+        if p + t_hi < -slack {
+            return false;
+        }
+        if p + t_lo > slack {
+            let base = 0.5 * g.lambda * d * d;
+            let (v_lo, v_hi) = (base + 0.5 * abs_lo * abs_lo, base + 0.5 * abs_hi * abs_hi);
+            let v_slack = 1e-9 * v_hi;
+            if v_lo > v0 + v_slack {
+                return true;
             }
-            Condition::Error { threshold } => {
-                let k = control_law(m.cfg, m.ctx.phase, robot, &reference);
-                measurement_error_norm(m.cfg, m.ctx.phase, robot, &reference, m.u, k) > threshold
+            if v_hi < v0 - v_slack {
+                return false;
             }
         }
     }
+    let e = approach_error_at_point(cfg, robot, reference);
+    approach_lyapunov_rate(g, e, u) >= 0.0 && approach_lyapunov(g, e) >= v0
+}
+
+/// Bounds on `|α|` from `sin α` and `cos α`: `|s| ≤ asin|s| ≤ (π/2)|s|`, and `|α|` is
+/// `asin|s|` when `cos α ≥ 0`, else `π − asin|s|`.
+#[inline]
+fn alpha_magnitude_bounds(s: f64, c: f64) -> (f64, f64) {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let a = s.abs();
+    if c >= 0.0 {
+        (a, FRAC_PI_2 * a)
+    } else {
+        (PI - FRAC_PI_2 * a, PI - a)
+    }
+}
+
+/// The error rule (12), `‖g‖ > e_V0`, for the approach law at a point of the held-input arc:
+/// the same decision as [`measurement_error_norm`], without α's `atan2` wherever bounds on α
+/// decide it (see [`approach_lyapunov_rule`]). With `Δv = v_k − K_v1 d cos α`,
+/// `g = (−Δv cos α, K_w1 α + r)` and `r = −w_k + K_v1 cos α sin α + Δv sin α / d`: α enters
+/// only through `K_w1 α`.
+#[inline]
+fn approach_error_rule(
+    cfg: &ControllerConfig,
+    robot: ArcPoint,
+    reference: &crate::laws::ReferenceState,
+    u: Velocity,
+    threshold: f64,
+) -> bool {
+    let g = &cfg.approach;
+    let (d, along, across) = bearing(robot.pose, robot.sin_theta, robot.cos_theta, reference.pose);
+    if d > cfg.arrival_tolerance_m && across != 0.0 {
+        let (s, c) = (across / d, along / d);
+        let (abs_lo, abs_hi) = alpha_magnitude_bounds(s, c);
+        let dv = u.v - g.k_v1 * c * d;
+        let g1 = -dv * c;
+        let r = -u.w + g.k_v1 * c * s + dv * (s / d);
+        // K_w1 α over α's interval (α has the sign of sin α).
+        let (k_lo, k_hi) = if s > 0.0 {
+            (g.k_w1 * abs_lo, g.k_w1 * abs_hi)
+        } else {
+            (-g.k_w1 * abs_hi, -g.k_w1 * abs_lo)
+        };
+        let (lo, hi) = (r + k_lo.min(k_hi), r + k_lo.max(k_hi));
+        let g2_min = if lo <= 0.0 && hi >= 0.0 {
+            0.0
+        } else {
+            lo.abs().min(hi.abs())
+        };
+        let g2_max = lo.abs().max(hi.abs());
+        let (n_lo, n_hi) = (g1 * g1 + g2_min * g2_min, g1 * g1 + g2_max * g2_max);
+        let t2 = threshold * threshold;
+        let slack = 1e-9 * (n_hi + t2);
+        if n_lo > t2 + slack {
+            return true;
+        }
+        if n_hi < t2 - slack {
+            return false;
+        }
+    }
+    let e = approach_error_at_point(cfg, robot, reference);
+    let k = approach_control(g, e, cfg.arrival_tolerance_m);
+    approach_error_norm(e, u, k) > threshold
 }
 
 /// `‖g‖ = ‖f(ξ, u_k) − f(ξ, K(ξ))‖` in the polar error state of the phase (eq. 10).
@@ -172,12 +296,11 @@ pub fn measurement_error_norm(
     law: Velocity,
 ) -> f64 {
     match phase {
-        Phase::Approaching => {
-            let e = error_coords(robot, reference.pose, cfg.arrival_tolerance_m);
-            let a = approach_error_rate(e, held);
-            let b = approach_error_rate(e, law);
-            (a[0] - b[0]).hypot(a[1] - b[1])
-        }
+        Phase::Approaching => approach_error_norm(
+            error_coords(robot, reference.pose, cfg.arrival_tolerance_m),
+            held,
+            law,
+        ),
         Phase::Tracking => {
             let e = error_coords(robot, reference.pose, 0.0);
             let a = tracking_error_rate(e, held, reference.velocity);
@@ -186,6 +309,15 @@ pub fn measurement_error_norm(
             (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt()
         }
     }
+}
+
+/// `‖g‖` of the approach problem at error coordinates `e` (eq. 10 with eq. 19).
+#[inline]
+fn approach_error_norm(e: ErrorCoords, held: Velocity, law: Velocity) -> f64 {
+    let a = approach_error_rate(e, held);
+    let b = approach_error_rate(e, law);
+    let g = [a[0] - b[0], a[1] - b[1]];
+    (g[0] * g[0] + g[1] * g[1]).sqrt()
 }
 
 /// The distance below which an approach ends, for the arrival update: the arrival tolerance
@@ -301,15 +433,15 @@ fn self_triggered(
         }
         Phase::Tracking => None,
     };
-    let fires = |t: Nanos| -> Option<TriggerReason> {
-        let robot = motion.robot_at(t);
+    let fires_at = |t: Nanos, robot: ArcPoint| -> Option<TriggerReason> {
         if let Some((target, limit)) = arrival {
-            if distance(target, robot) < limit {
+            if distance(target, robot.pose) < limit {
                 return Some(TriggerReason::Arrival);
             }
         }
         condition.holds(&motion, t, robot).then_some(TriggerReason::Rule)
     };
+    let fires = |t: Nanos| fires_at(t, ArcPoint::of(motion.robot_at(t)));
     // The search never needs to look past the latest instant the guards would allow.
     let end = match settings.max_interval {
         Some(max) => settings.horizon.min(t_k + max),
@@ -337,9 +469,28 @@ fn self_triggered(
         } else {
             settings.scan_step
         };
+        // The scan's instants lo + k·step are walked along the arc (no sin_cos per look);
+        // a last, shorter step to the end of the piece and the bisection use the exact arc.
+        let mut walk: Option<ArcWalk> = None;
         while lo < piece_end {
-            let hi = (lo + step).min(piece_end);
-            if let Some(reason) = fires(hi) {
+            let hi = lo + step;
+            let reason = if hi <= piece_end {
+                let tau = to_seconds(hi - t_k);
+                let point = match walk.as_mut() {
+                    Some(w) => {
+                        w.advance_to(tau);
+                        w.point()
+                    }
+                    None => walk
+                        .insert(ArcWalk::new(measured, sin0, cos0, u, tau, to_seconds(step)))
+                        .point(),
+                };
+                fires_at(hi, point)
+            } else {
+                fires(piece_end)
+            };
+            let hi = hi.min(piece_end);
+            if let Some(reason) = reason {
                 let t = bisect(lo, hi, settings.resolution, |t| fires(t).is_some());
                 let reason = fires(t).unwrap_or(reason);
                 return Prediction { next: t, reason };
@@ -455,10 +606,15 @@ mod tests {
             u: d.u,
         };
         let cond = Condition::Lyapunov { v0: 0.01 };
-        assert!(cond.holds(&m, p.next, m.robot_at(p.next)) || p.reason == TriggerReason::Arrival);
+        assert!(
+            cond.holds(&m, p.next, ArcPoint::of(m.robot_at(p.next))) || p.reason == TriggerReason::Arrival
+        );
         let mut t = 1_000;
         while t < p.next - 1_000 {
-            assert!(!cond.holds(&m, t, m.robot_at(t)), "fires earlier at {t}");
+            assert!(
+                !cond.holds(&m, t, ArcPoint::of(m.robot_at(t))),
+                "fires earlier at {t}"
+            );
             t += 1_000;
         }
     }
@@ -528,6 +684,57 @@ mod tests {
             Velocity::ZERO,
         );
         assert_eq!(p.reason, TriggerReason::Horizon);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4000))]
+        /// The bounded evaluation of the approach Lyapunov rule decides exactly as V and V̇
+        /// evaluated with α do, in particular near both thresholds: `w` drawn around the
+        /// value that makes V̇ = 0, `V0` around V.
+        #[test]
+        fn bounded_approach_rule_decides_as_the_exact_one(
+            x in -20.0..20.0f64, y in -20.0..20.0f64, th in -PI..PI,
+            v in -2.0..2.0f64, w in -2.0..2.0f64, rate_zero in proptest::bool::ANY,
+            dw in -1e-2..1e-2f64, dv0 in -0.2..0.2f64,
+        ) {
+            let cfg = controller(Mode::Approach);
+            let g = cfg.approach;
+            let reference = crate::laws::ReferenceState { pose: Pose::new(0.0, 0.0, 0.0), velocity: Velocity::ZERO };
+            let robot = ArcPoint::of(Pose::new(x, y, th));
+            let e = error_coords(robot.pose, reference.pose, cfg.arrival_tolerance_m);
+            let w = if rate_zero && e.alpha != 0.0 {
+                // V̇ = −λ d v cos α + α (−w + v sin α / d) = 0, then nudged.
+                v * e.sin_alpha / e.d - g.lambda * e.d * v * e.cos_alpha / e.alpha + dw
+            } else {
+                w
+            };
+            let u = Velocity::new(v, w);
+            let v_at = approach_lyapunov(&g, e);
+            let v0 = v_at * (1.0 + dv0);
+            let exact = approach_lyapunov_rate(&g, e, u) >= 0.0 && v_at >= v0;
+            proptest::prop_assert_eq!(approach_lyapunov_rule(&cfg, robot, &reference, u, v0), exact);
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4000))]
+        /// The same for the error rule: thresholds drawn around ‖g‖.
+        #[test]
+        fn bounded_approach_error_rule_decides_as_the_exact_one(
+            x in -20.0..20.0f64, y in -20.0..20.0f64, th in -PI..PI,
+            v in -2.0..2.0f64, w in -2.0..2.0f64, dthr in -0.05..0.05f64, law_like in proptest::bool::ANY,
+        ) {
+            let cfg = controller(Mode::Approach);
+            let reference = crate::laws::ReferenceState { pose: Pose::new(0.0, 0.0, 0.0), velocity: Velocity::ZERO };
+            let robot = ArcPoint::of(Pose::new(x, y, th));
+            let e = error_coords(robot.pose, reference.pose, cfg.arrival_tolerance_m);
+            let k = approach_control(&cfg.approach, e, cfg.arrival_tolerance_m);
+            // A held input near the law's own (small ‖g‖) or anywhere.
+            let u = if law_like { Velocity::new(k.v + v * 1e-2, k.w + w * 1e-2) } else { Velocity::new(v, w) };
+            let norm = approach_error_norm(e, u, k);
+            let threshold = norm * (1.0 + dthr);
+            proptest::prop_assert_eq!(approach_error_rule(&cfg, robot, &reference, u, threshold), norm > threshold);
+        }
     }
 
     #[test]

@@ -632,3 +632,20 @@ fn eight_with_a_huge_or_tiny_radius_compiles_to_an_invalid_plan() {
         }
     }
 }
+
+/// Was a bug (core, `[plant]` validation): `plant.disturbance.v_max = f64::MAX` was accepted
+/// (only `>= 0` was checked) and the realistic plant panicked drawing from
+/// `[-MAX, MAX]`, whose width overflows. Every rate of `[plant]` is now bounded (1e3) and
+/// refused with its key named.
+#[test]
+fn huge_disturbance_is_rejected() {
+    let text = preset_with(
+        "paper-experiment",
+        "[trigger]",
+        "[plant.disturbance]\nperiod_s = 0.5\nv_max = 1.7976931348623157e308\nw_max = 0.02\n\n[trigger]",
+    );
+    match Scenario::from_toml(&text) {
+        Err(stc_core::ScenarioError::Invalid { key, .. }) => assert_eq!(key, "plant.disturbance.v_max"),
+        other => panic!("expected a refusal naming plant.disturbance.v_max, got {other:?}"),
+    }
+}

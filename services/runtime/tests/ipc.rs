@@ -177,9 +177,15 @@ fn slice_of_100k_samples_round_trips_intact() {
         assert!(rt.wait_for_publishers(&gt, 1, CONNECT)?);
         ready.store(true, Ordering::SeqCst);
         let mut k = 0usize;
+        let stall_at = std::time::Instant::now() + STALL;
         while k < LENS.len() {
-            match reactor.wait(Some(STALL))? {
-                Wake::Ready(_) => {
+            // A burst of publishes can lose a wake-up in iceoryx2 0.10 (`Reactor::consume`);
+            // like the monitor, drain on a short watchdog timeout as well.
+            match reactor.wait(Some(Duration::from_millis(10)))? {
+                Wake::Timeout if std::time::Instant::now() > stall_at => {
+                    bail!("monitor: stalled at message {k}")
+                }
+                Wake::Ready(_) | Wake::Timeout => {
                     gt.drain(|h, samples| {
                         assert_eq!(h.header.seq, k as u64 + 1);
                         assert_eq!(h.update_index, k as u64);
