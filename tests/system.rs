@@ -87,6 +87,11 @@ fn check_against_simulate(preset: &str, trigger: &str) {
     );
     assert_eq!(summary["unaccounted_publishes"].as_u64().unwrap(), 0);
     assert!(summary["channel_utilisation"].as_f64().unwrap() > 0.0);
+    // Nothing was rejected, nothing restarted; every service reported.
+    let rejected = summary["rejected"].as_object().unwrap();
+    assert_eq!(rejected.len(), 5, "{rejected:?}");
+    assert!(rejected.values().all(|v| v.as_u64() == Some(0)), "{rejected:?}");
+    assert_eq!(summary["restarts"], serde_json::json!([]));
     // The trace alone gives the same summary.
     let trace = out.join("trace.mcap");
     let report = json(&output(&["report", &trace.to_string_lossy(), "--json"]));
@@ -507,4 +512,241 @@ fn a_silent_remote_centre_makes_the_plant_stop_the_robot() {
     assert_eq!(run["unaccounted_publishes"].as_u64().unwrap(), 0);
     // The run went on after the remote centre came back.
     assert!(run["updates"].as_u64().unwrap() >= 3, "{run}");
+}
+
+/// A sim run long enough (72 000 updates) to kill a service in the middle of it.
+const LONG_RUN: [&str; 4] = ["--preset", "paper-experiment", "--trigger", "periodic:0.001"];
+
+/// The uninterrupted long run's summary (run once, shared by the restart tests).
+fn uninterrupted() -> &'static Value {
+    static SUMMARY: std::sync::OnceLock<Value> = std::sync::OnceLock::new();
+    SUMMARY.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("reference");
+        let mut args = vec!["run"];
+        args.extend(LONG_RUN);
+        let out_s = out.to_string_lossy().to_string();
+        args.extend(["--out", &out_s, "--json"]);
+        json(&output(&args))
+    })
+}
+
+fn pid_of(services: &[(u32, String)], service: &str) -> u32 {
+    services
+        .iter()
+        .find(|(_, c)| c.contains(&format!("service {service} ")))
+        .unwrap_or_else(|| panic!("{service} not running: {services:?}"))
+        .0
+}
+
+fn sigkill(pid: u32) {
+    unsafe {
+        libc::kill(pid as i32, libc::SIGKILL);
+    }
+}
+
+/// Starts the long run with `extra` arguments, SIGKILLs `victim` once the loop runs, and
+/// returns the launcher's output, the output folder (kept in `dir`).
+fn run_killing(dir: &Path, victim: &str, extra: &[&str]) -> (Output, PathBuf) {
+    let out = dir.join("run");
+    let out_s = out.to_string_lossy().to_string();
+    let mut args = vec!["run"];
+    args.extend(LONG_RUN);
+    args.extend(["--out", &out_s, "--json"]);
+    args.extend(extra);
+    let launcher = spawn_run(&args);
+    let services = wait_for_services(&out_s, 5);
+    assert_eq!(services.len(), 5, "{services:?}");
+    // The loop is running once the trace has been created and the run started.
+    std::thread::sleep(Duration::from_millis(600));
+    sigkill(pid_of(&services, victim));
+    let o = wait_for_output(launcher, Duration::from_secs(60));
+    assert!(
+        processes_mentioning(&out_s).is_empty(),
+        "left behind: {:?}",
+        processes_mentioning(&out_s)
+    );
+    (o, out)
+}
+
+fn wait_for_output(mut child: Child, limit: Duration) -> Output {
+    let mut stdout = child.stdout.take().unwrap();
+    let mut stderr = child.stderr.take().unwrap();
+    let out_thread = std::thread::spawn(move || {
+        let mut v = Vec::new();
+        std::io::Read::read_to_end(&mut stdout, &mut v).unwrap();
+        v
+    });
+    let err_thread = std::thread::spawn(move || {
+        let mut v = Vec::new();
+        std::io::Read::read_to_end(&mut stderr, &mut v).unwrap();
+        v
+    });
+    let status = wait_with_deadline(&mut child, limit).expect("launcher exits in time");
+    Output {
+        status,
+        stdout: out_thread.join().unwrap(),
+        stderr: err_thread.join().unwrap(),
+    }
+}
+
+/// A run whose `victim` was killed and restarted equals the uninterrupted run, field for
+/// field, except for the restart it records.
+fn check_restart_is_exact(victim: &str) {
+    let reference = uninterrupted();
+    let dir = tempfile::tempdir().unwrap();
+    let (o, out) = run_killing(
+        dir.path(),
+        victim,
+        &["--restart", "on-failure", "--max-restarts", "2"],
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    let run = json(&o);
+    assert!(
+        stderr.contains(&format!(
+            "service {victim} was killed by signal 9 (SIGKILL) mid-run: restarting it (restart 1 of 2)"
+        )),
+        "{stderr}"
+    );
+    let restarts = run["restarts"].as_array().unwrap();
+    assert_eq!(restarts.len(), 1, "{run}");
+    assert_eq!(restarts[0]["service"], victim);
+    assert_eq!(restarts[0]["signal"], 9);
+    let t = restarts[0]["t_sim_s"].as_f64().unwrap();
+    assert!(t > 0.0 && t < 72.0, "the kill landed outside the loop: {t} s");
+    for (key, value) in reference.as_object().unwrap() {
+        if key != "restarts" {
+            assert_eq!(&run[key], value, "kill of {victim}: field {key} differs");
+        }
+    }
+    assert_eq!(read_json(&out.join("summary.json")), run);
+    let report = json(&output(&[
+        "report",
+        &out.join("trace.mcap").to_string_lossy(),
+        "--json",
+    ]));
+    assert_eq!(report, run, "stc report differs from summary.json");
+}
+
+#[test]
+fn a_killed_controller_is_restarted_and_the_run_is_exactly_the_uninterrupted_one() {
+    check_restart_is_exact("controller");
+}
+
+#[test]
+fn a_killed_scheduler_is_restarted_and_the_run_is_exactly_the_uninterrupted_one() {
+    check_restart_is_exact("scheduler");
+}
+
+#[test]
+fn restart_never_and_unrestartable_services_end_the_run() {
+    // `--restart never` (the default, spelled out): today's behaviour.
+    let dir = tempfile::tempdir().unwrap();
+    let (o, _) = run_killing(dir.path(), "controller", &["--restart", "never"]);
+    assert_eq!(o.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("service controller was killed by signal 9"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("restarting"), "{stderr}");
+    // The plant is the robot: never restarted, and the message says why.
+    let dir = tempfile::tempdir().unwrap();
+    let (o, _) = run_killing(dir.path(), "plant", &["--restart", "on-failure"]);
+    assert_eq!(o.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("service plant was killed by signal 9") && stderr.contains("the plant is the robot"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn exceeding_max_restarts_ends_the_run_with_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let out_s = out.to_string_lossy().to_string();
+    let mut args = vec!["run"];
+    args.extend(LONG_RUN);
+    args.extend(["--out", &out_s, "--restart", "on-failure", "--max-restarts", "1"]);
+    let launcher = spawn_run(&args);
+    let services = wait_for_services(&out_s, 5);
+    std::thread::sleep(Duration::from_millis(600));
+    let first = pid_of(&services, "controller");
+    sigkill(first);
+    // Wait for its replacement, then kill that one too.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let second = loop {
+        let now = processes_mentioning(&out_s);
+        if let Some((pid, _)) = now
+            .iter()
+            .find(|(p, c)| *p != first && c.contains("service controller ") && c.contains("--rejoin"))
+        {
+            break *pid;
+        }
+        assert!(Instant::now() < deadline, "no restarted controller: {now:?}");
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    std::thread::sleep(Duration::from_millis(200));
+    sigkill(second);
+    let o = wait_for_output(launcher, Duration::from_secs(30));
+    assert_eq!(o.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("service controller was killed by signal 9 (SIGKILL) after 1 restart (--max-restarts 1): giving up"),
+        "{stderr}"
+    );
+    assert!(
+        processes_mentioning(&out_s).is_empty(),
+        "{:?}",
+        processes_mentioning(&out_s)
+    );
+}
+
+#[test]
+fn a_corrupt_message_is_counted_as_rejected_in_the_summary() {
+    use ipc_types::messages::{Header, Wake};
+    use stc_harness::stc_runtime::{create_node, Counters, TopicPublisher};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let out_s = out.to_string_lossy().to_string();
+    let mut args = vec!["run"];
+    args.extend(LONG_RUN);
+    args.extend(["--out", &out_s, "--json"]);
+    let launcher = spawn_run(&args);
+    let services = wait_for_services(&out_s, 5);
+    let cmdline = &services[0].1;
+    let run_id = cmdline
+        .split_whitespace()
+        .skip_while(|a| *a != "--run-id")
+        .nth(1)
+        .expect("--run-id")
+        .to_string();
+    std::thread::sleep(Duration::from_millis(400));
+    // A wake-up with a NaN pose on the run's wake topic, from a process of our own.
+    let ns = ipc_types::topic::Namespace::new(run_id.clone(), 0).unwrap();
+    let node = create_node(&format!("stc-test-injector-{run_id}")).unwrap();
+    let mut wakes = TopicPublisher::<Wake>::open(&node, &ns, Counters::new()).unwrap();
+    wakes
+        .publish(Wake {
+            header: Header::at(0),
+            update_index: 1,
+            x: f64::NAN,
+            ..Default::default()
+        })
+        .unwrap();
+    let o = wait_for_output(launcher, Duration::from_secs(60));
+    let run = json(&o);
+    assert_eq!(run["rejected"]["controller"], 1, "{run}");
+    for other in ["trajectory", "plant", "scheduler", "monitor"] {
+        assert_eq!(run["rejected"][other], 0, "{other}: {run}");
+    }
+    // The run itself is unaffected.
+    assert_eq!(run["updates"], uninterrupted()["updates"]);
+    let report = json(&output(&[
+        "report",
+        &out.join("trace.mcap").to_string_lossy(),
+        "--json",
+    ]));
+    assert_eq!(report, run);
 }

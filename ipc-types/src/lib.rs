@@ -93,7 +93,9 @@ mod tests {
         }
         assert_eq!(TopicId::Plan.qos().history, 1);
         assert_eq!(TopicId::Status.qos().history, 1);
-        assert_eq!(TopicId::Measurement.qos().history, 0);
+        // The measurement in flight is handed to a restarted scheduler from the history.
+        assert_eq!(TopicId::Measurement.qos().history, 1);
+        assert_eq!(TopicId::Command.qos().history, 0);
         assert!(TopicId::GroundTruth.qos().initial_max_slice_len > 0);
     }
 
@@ -107,7 +109,12 @@ mod tests {
         for s in [ServiceState::Ready, ServiceState::Done, ServiceState::Failed] {
             assert_eq!(ServiceState::from_code(s.code()), Some(s));
         }
-        for c in [RunCommand::Start, RunCommand::Stop] {
+        for c in [
+            RunCommand::Start,
+            RunCommand::Stop,
+            RunCommand::Rejoined,
+            RunCommand::Finish,
+        ] {
             assert_eq!(RunCommand::from_code(c.code()), Some(c));
         }
     }

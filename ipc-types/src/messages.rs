@@ -137,7 +137,7 @@ fixed_message!(Command, TopicId::Command, |m| all_finite(&[m.v, m.w]));
 /// Scheduler → controller: compute the control for this sampled pose.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("stc.Wake.v1")]
+#[type_name("stc.Wake.v2")]
 pub struct Wake {
     /// Common header.
     pub header: Header,
@@ -151,6 +151,20 @@ pub struct Wake {
     pub y: f64,
     /// Heading (rad).
     pub theta: f64,
+    /// The controller's supervisor state after the previous update, as the scheduler last
+    /// accepted it (its output's `phase`), or [`Wake::CONTEXT_UNKNOWN`]. A running controller
+    /// keeps its own state; a restarted one (`--rejoin`) resumes from this.
+    pub prev_phase: u8,
+    /// 1 if the approach → tracking switch had happened by the previous update.
+    pub prev_has_switch: u8,
+    /// Run time (ns) of that switch, valid when `prev_has_switch == 1`.
+    pub prev_switch_time_ns: i64,
+}
+
+impl Wake {
+    /// [`Wake::prev_phase`] when the scheduler does not know the controller's state (a
+    /// restarted scheduler before the controller's first output reached it).
+    pub const CONTEXT_UNKNOWN: u8 = 0xFF;
 }
 fixed_message!(Wake, TopicId::Wake, |m| all_finite(&[m.x, m.y, m.theta]));
 
@@ -350,6 +364,13 @@ pub enum RunCommand {
     Start = 0,
     /// Stop the run and exit.
     Stop = 1,
+    /// [`RunControl::service`] died mid-run, was restarted and is connected again: its peers
+    /// hand it what it is missing (history, the request in flight). Sent by `stc run
+    /// --restart on-failure`.
+    Rejoined = 2,
+    /// The control loop is over (the plant is done): every service reports its final counts
+    /// (a `Done` status) and waits for `Stop`.
+    Finish = 3,
 }
 
 impl RunCommand {
@@ -363,6 +384,8 @@ impl RunCommand {
         match code {
             0 => Some(RunCommand::Start),
             1 => Some(RunCommand::Stop),
+            2 => Some(RunCommand::Rejoined),
+            3 => Some(RunCommand::Finish),
             _ => None,
         }
     }
@@ -371,16 +394,38 @@ impl RunCommand {
 /// Launcher → services: start or stop the run.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("stc.RunControl.v1")]
+#[type_name("stc.RunControl.v2")]
 pub struct RunControl {
     /// Common header.
     pub header: Header,
     /// Wire code of the [`RunCommand`].
     pub command: u8,
+    /// [`RunCommand::Rejoined`]: wire code of the [`ServiceId`] restarted (else 0).
+    pub service: u8,
+    /// [`RunCommand::Rejoined`]: the signal that killed the previous process, 0 if none.
+    pub signal: i32,
+    /// [`RunCommand::Rejoined`]: the previous process's exit code, -1 if it was killed.
+    pub exit_code: i32,
 }
 fixed_message!(RunControl, TopicId::RunControl, |_m| true);
 
 impl RunControl {
+    /// A command without a service (`Start`, `Stop`, `Finish`).
+    pub const fn command(command: RunCommand) -> Self {
+        Self {
+            header: Header::at(0),
+            command: command.code(),
+            service: 0,
+            signal: 0,
+            exit_code: -1,
+        }
+    }
+
+    /// The service a [`RunCommand::Rejoined`] is about, if the code is valid.
+    pub fn service_id(&self) -> Option<ServiceId> {
+        ServiceId::from_code(self.service)
+    }
+
     /// The command, if the code is valid.
     pub fn run_command(&self) -> Option<RunCommand> {
         RunCommand::from_code(self.command)

@@ -112,6 +112,9 @@ impl TopicId {
             backpressure: BackpressureStrategy::RetryUntilDelivered,
         };
         match self {
+            // A restarted scheduler gets the measurement in flight from the link's history
+            // (the plant re-delivers it on `Rejoined`; nothing is re-sent over the link).
+            TopicId::Measurement => TopicQos { history: 1, ..base },
             // A late subscriber must get the latest plan / the latest status of each service.
             TopicId::Plan => TopicQos {
                 history: 1,

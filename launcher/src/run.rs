@@ -4,8 +4,8 @@ use crate::input::ScenarioArgs;
 use crate::supervise::{Exit, ProcessGroup};
 use crate::CommandError;
 use anyhow::{anyhow, Context, Result};
-use clap::Args;
-use ipc_types::messages::{Header, RunCommand, RunControl, ServiceId, ServiceState, Status};
+use clap::{Args, ValueEnum};
+use ipc_types::messages::{RunCommand, RunControl, ServiceId, ServiceState, Status};
 use ipc_types::topic::Namespace;
 use stc_harness::stc_runtime::{create_node, Counters, Reactor, TopicPublisher, TopicSubscriber};
 use stc_harness::ClockMode;
@@ -43,6 +43,28 @@ pub struct RunArgs {
     /// which would otherwise share one core).
     #[arg(long)]
     pub no_pin: bool,
+    /// What to do when a service dies mid-run (killed by a signal, or exiting with a
+    /// non-zero code): `never` ends the run; `on-failure` restarts the controller or the
+    /// scheduler, which re-join the running loop where it stopped (in sim mode the run's
+    /// record is then exactly that of an uninterrupted run). The plant (the robot), the
+    /// monitor (the record) and the trajectory generator are never restarted: their death
+    /// ends the run.
+    #[arg(long, value_enum, default_value_t = RestartPolicy::Never)]
+    pub restart: RestartPolicy,
+    /// With `--restart on-failure`: how many times each service may be restarted in one run;
+    /// one more death ends the run with an error.
+    #[arg(long, value_name = "N", default_value_t = 3)]
+    pub max_restarts: u32,
+}
+
+/// `stc run --restart`: what the launcher does when a service dies mid-run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Default)]
+pub enum RestartPolicy {
+    /// End the run: every other service is stopped, exit code 1.
+    #[default]
+    Never,
+    /// Restart a restartable service (controller, scheduler), up to `--max-restarts` times.
+    OnFailure,
 }
 
 impl RunArgs {
@@ -142,7 +164,7 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
     let exe = std::env::current_exe().context("locating the stc executable")?;
     let cpu = args.pinned_cpu()?;
     let mut group = ProcessGroup::new();
-    for service in ServiceId::ALL {
+    let command = |service: ServiceId, rejoin: bool| {
         let mut cmd = Command::new(&exe);
         cmd.arg("service")
             .arg(service.name())
@@ -156,17 +178,48 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
             .arg(args.clock.name())
             .arg("--speed")
             .arg(args.speed.to_string());
-        group.spawn(service.name(), cmd)?;
+        if rejoin {
+            cmd.arg("--rejoin");
+        }
+        cmd
+    };
+    for service in ServiceId::ALL {
+        group.spawn(service.name(), command(service, false))?;
     }
-
     let mut ready = [false; 5];
     let mut done = [false; 5];
     let mut started = false;
     let mut pinned = false;
+    let mut finish_sent = false;
+    let mut restarts = [0u32; 5];
+    // Restarted services not connected yet: how the previous process ended, and since when.
+    let mut rejoining: [Option<(Exit, Instant)>; 5] = Default::default();
     let started_at = Instant::now();
     let failure = loop {
         if let Some(exit) = group.next_exit(Duration::ZERO) {
-            break Some(exit);
+            let id = ServiceId::ALL.into_iter().find(|s| s.name() == exit.service);
+            match restart_refusal(args, &exit, id, started, &done, &restarts) {
+                Some(reason) => break Some(reason),
+                None => {
+                    let id = id.expect("a restartable service");
+                    let i = id.code() as usize;
+                    restarts[i] += 1;
+                    // The launcher's own log (it installs no tracing subscriber): stderr.
+                    eprintln!(
+                        "stc run: service {} {} mid-run: restarting it (restart {} of {})",
+                        exit.service,
+                        exit.describe(),
+                        restarts[i],
+                        args.max_restarts
+                    );
+                    group.spawn(id.name(), command(id, true))?;
+                    if pinned {
+                        group.set_affinity(cpu);
+                    }
+                    rejoining[i] = Some((exit, Instant::now()));
+                    continue;
+                }
+            }
         }
         // The reactor wakes on every status; the timeout bounds how late a child's exit is seen.
         let wake = reactor.wait(Some(Duration::from_millis(50)))?;
@@ -178,15 +231,44 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
                 out.display()
             ));
         }
+        let mut rejoined = Vec::new();
         statuses.drain(|s| {
             if let (Some(id), Some(state)) = (s.service_id(), s.service_state()) {
                 match state {
-                    ServiceState::Ready => ready[id.code() as usize] = true,
+                    ServiceState::Ready => {
+                        ready[id.code() as usize] = true;
+                        if let Some((exit, _)) = rejoining[id.code() as usize].take() {
+                            rejoined.push((id, exit));
+                        }
+                    }
                     ServiceState::Done => done[id.code() as usize] = true,
                     ServiceState::Failed => {}
                 }
             }
         })?;
+        // A restarted service is connected: its peers hand it what it is missing.
+        for (id, exit) in rejoined {
+            eprintln!("stc run: service {} re-joined the run", id.name());
+            control.publish(RunControl {
+                service: id.code(),
+                signal: exit.signal.unwrap_or(0),
+                exit_code: exit.code.unwrap_or(-1),
+                ..RunControl::command(RunCommand::Rejoined)
+            })?;
+            if finish_sent {
+                control.publish(RunControl::command(RunCommand::Finish))?;
+            }
+        }
+        if let Some((id, _)) = ServiceId::ALL.into_iter().zip(&rejoining).find(|(_, r)| {
+            r.as_ref()
+                .is_some_and(|(_, since)| since.elapsed() > STARTUP_TIMEOUT)
+        }) {
+            stop(&mut control, &group);
+            return Err(anyhow!(
+                "restarted service {} did not re-join the run within {STARTUP_TIMEOUT:?}; every service was stopped",
+                id.name()
+            ));
+        }
         if !started && ready.iter().all(|r| *r) {
             // Pinned for the run only: the services start up (and later shut down) in
             // parallel on every core, then run the lockstep loop on one.
@@ -195,10 +277,12 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
                 pinned = true;
             }
             started = true;
-            control.publish(RunControl {
-                header: Header::at(0),
-                command: RunCommand::Start.code(),
-            })?;
+            control.publish(RunControl::command(RunCommand::Start))?;
+        }
+        // The loop is over: every service reports its final counts for the record.
+        if done[ServiceId::Plant.code() as usize] && !finish_sent {
+            finish_sent = true;
+            control.publish(RunControl::command(RunCommand::Finish))?;
         }
         if !started && started_at.elapsed() > STARTUP_TIMEOUT {
             stop(&mut control, &group);
@@ -214,13 +298,9 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
             break None;
         }
     };
-    if let Some(exit) = failure {
+    if let Some(reason) = failure {
         group.stop_all(Duration::from_millis(300));
-        return Err(anyhow!(
-            "service {} {} before the run ended; every other service was stopped",
-            exit.service,
-            exit.describe()
-        ));
+        return Err(anyhow!("{reason}; every other service was stopped"));
     }
     let exits = stop(&mut control, &group);
     if let Some(bad) = exits.iter().find(|e| !e.success()) {
@@ -242,12 +322,59 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
     Ok(summary)
 }
 
+/// Why a service that ended (`exit`) is not restarted, as the run's error; `None` to restart
+/// it under `--restart on-failure`.
+fn restart_refusal(
+    args: &RunArgs,
+    exit: &Exit,
+    id: Option<ServiceId>,
+    started: bool,
+    done: &[bool; 5],
+    restarts: &[u32; 5],
+) -> Option<String> {
+    let died = format!("service {} {}", exit.service, exit.describe());
+    let ended = format!("{died} before the run ended");
+    let Some(id) = id else { return Some(ended) };
+    if args.restart == RestartPolicy::Never || !started || exit.success() {
+        return Some(ended);
+    }
+    let why = match id {
+        ServiceId::Plant => Some(
+            "the plant is the robot: its pose, clock and noise state cannot be restored from \
+             messages, and a new plant would start a different run",
+        ),
+        ServiceId::Monitor => Some(
+            "the monitor owns the run's record: what was published while it was down would be \
+             missing from the trace and the channel accounting",
+        ),
+        ServiceId::Trajectory => Some(
+            "the trajectory generator holds the plan its peers get from the topic's history; \
+             restarting it is not supported",
+        ),
+        _ => None,
+    };
+    if let Some(why) = why {
+        return Some(format!("{ended}; not restarted: {why}"));
+    }
+    if done[ServiceId::Plant.code() as usize] {
+        return Some(format!(
+            "{died} after the control loop ended, before the run's record was written; not restarted"
+        ));
+    }
+    let n = restarts[id.code() as usize];
+    if n >= args.max_restarts {
+        return Some(format!(
+            "{died} after {n} restart{} (--max-restarts {}): giving up",
+            if n == 1 { "" } else { "s" },
+            args.max_restarts
+        ));
+    }
+    None
+}
+
 /// Asks every service to stop, then makes sure each has exited.
 fn stop(control: &mut TopicPublisher<RunControl>, group: &ProcessGroup) -> Vec<Exit> {
-    let _ = control.publish(RunControl {
-        header: Header::at(0),
-        command: RunCommand::Stop.code(),
-    });
+    let _ = control.publish(RunControl::command(RunCommand::Stop));
     let mut exits = Vec::new();
     let deadline = Instant::now() + STOP_GRACE;
     while group.running() > 0 && Instant::now() < deadline {
@@ -277,6 +404,19 @@ pub fn format_summary(s: &SystemSummary, out: &Path) -> String {
         text.push_str(&format!(
             "lateness        p50 {:.6} s   p99 {:.6} s   max {:.6} s   ({} updates, against scheduled instants)\n",
             l.p50_s, l.p99_s, l.max_s, l.updates
+        ));
+    }
+    let rejected: Vec<String> = s.rejected.iter().map(|(k, v)| format!("{k} {v}")).collect();
+    text.push_str(&format!("rejected        {}\n", rejected.join("   ")));
+    for r in &s.restarts {
+        let how = match (r.signal, r.exit_code) {
+            (Some(sig), _) => format!("killed by signal {sig}"),
+            (None, Some(code)) => format!("exited with code {code}"),
+            _ => "ended".to_string(),
+        };
+        text.push_str(&format!(
+            "restart         {} ({how}) at t_sim {:.6} s\n",
+            r.service, r.t_sim_s
         ));
     }
     text.push_str(&format!("trace           {}\n", out.join("trace.mcap").display()));

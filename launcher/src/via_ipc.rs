@@ -75,6 +75,8 @@ impl IpcRunner {
             // put them all on the same one.
             cpu: None,
             no_pin: true,
+            restart: crate::run::RestartPolicy::Never,
+            max_restarts: 0,
         };
         let (summary, _) = crate::run::run(&args).map_err(|e| anyhow!("case {i}: {e}"))?;
         Ok(summary.report)

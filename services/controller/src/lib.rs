@@ -6,6 +6,7 @@
 //! [`service`] wraps it in iceoryx2.
 
 use ipc_types::messages::{ControlOutput, Header, Wake};
+use stc_core::supervisor::Phase;
 use stc_core::{Nanos, Plan, Pose, RunSpec, Supervisor};
 
 pub mod service;
@@ -40,6 +41,9 @@ pub enum ControllerRejected {
     /// far away that `V` overflows); nothing is published.
     #[error("wake-up {0}: the control law gives a non-finite output")]
     NonFiniteOutput(u64),
+    /// A restarted controller's first wake-up must say the supervisor state to resume from.
+    #[error("wake-up {0} carries no supervisor state for a restarted controller to resume from")]
+    UnknownContext(u64),
 }
 
 /// The controller's state: the supervisor and the plan.
@@ -48,6 +52,7 @@ pub enum ControllerRejected {
 /// the next valid wake-up is answered exactly as if the refused one had never come.
 #[derive(Debug, Clone)]
 pub struct ControllerLogic {
+    config: stc_core::supervisor::ControllerConfig,
     supervisor: Supervisor,
     plan: Option<Plan>,
     waiting: Option<Wake>,
@@ -58,12 +63,18 @@ pub struct ControllerLogic {
     previous_sample: Option<Nanos>,
     horizon: Nanos,
     rejected: u64,
+    /// A restarted controller that has not resumed yet (see [`rejoining`](Self::rejoining)).
+    resuming: bool,
+    /// The last wake-up answered and its answer, re-sent if the same wake-up comes again.
+    last: Option<(Wake, ControlOutput)>,
+    replayed: u64,
 }
 
 impl ControllerLogic {
     /// A controller at the start of a run.
     pub fn new(spec: &RunSpec) -> Self {
         Self {
+            config: spec.controller,
             supervisor: Supervisor::new(spec.controller),
             plan: None,
             waiting: None,
@@ -72,7 +83,26 @@ impl ControllerLogic {
             previous_sample: None,
             horizon: spec.trigger.horizon,
             rejected: 0,
+            resuming: false,
+            last: None,
+            replayed: 0,
         }
+    }
+
+    /// A controller restarted mid-run: its first wake-up, whatever its update index, sets
+    /// the update expected and the supervisor state (from the wake-up's `prev_*` fields, the
+    /// state the scheduler last accepted); from then on it runs as if it had never stopped.
+    pub fn rejoining(spec: &RunSpec) -> Self {
+        Self {
+            resuming: true,
+            ..Self::new(spec)
+        }
+    }
+
+    /// Wake-ups answered again with the output already sent for them (a restarted scheduler
+    /// asking again for the update in flight).
+    pub fn replayed(&self) -> u64 {
+        self.replayed
     }
 
     /// Wake-ups refused so far (each an `Err` of [`on_wake`](Self::on_wake), or a waiting
@@ -116,6 +146,26 @@ impl ControllerLogic {
     fn accept(&mut self, wake: &Wake) -> Result<Option<ControlOutput>, ControllerRejected> {
         if !wake.is_finite() {
             return Err(ControllerRejected::NotFinite(wake.update_index));
+        }
+        // The same request again (a restarted scheduler re-asking for the update in flight):
+        // the same answer, bit for bit, and nothing else changes.
+        if let Some((w, out)) = &self.last {
+            let same = (w.update_index, w.sample_time_ns, w.x, w.y, w.theta)
+                == (wake.update_index, wake.sample_time_ns, wake.x, wake.y, wake.theta);
+            if same && self.waiting.is_none() && wake.update_index + 1 == self.next_update {
+                self.replayed += 1;
+                return Ok(Some(*out));
+            }
+        }
+        if self.resuming {
+            let phase = Phase::from_code(wake.prev_phase)
+                .filter(|_| wake.prev_has_switch <= 1)
+                .ok_or(ControllerRejected::UnknownContext(wake.update_index))?;
+            let switch = (wake.prev_has_switch == 1).then_some(wake.prev_switch_time_ns);
+            self.supervisor = Supervisor::resume(self.supervisor_config(), phase, switch);
+            self.next_update = wake.update_index;
+            self.last_sample = None;
+            self.resuming = false;
         }
         if wake.update_index != self.next_update || self.waiting.is_some() {
             return Err(ControllerRejected::OutOfOrder {
@@ -171,7 +221,12 @@ impl ControllerLogic {
             return Err(ControllerRejected::NonFiniteOutput(wake.update_index));
         }
         self.supervisor = supervisor;
+        self.last = Some((*wake, out));
         Ok(out)
+    }
+
+    fn supervisor_config(&self) -> stc_core::supervisor::ControllerConfig {
+        self.config
     }
 }
 
@@ -187,6 +242,7 @@ mod tests {
             x,
             y: 0.0,
             theta: 0.0,
+            ..Default::default()
         }
     }
 

@@ -27,14 +27,24 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     ctx.connect(&[&wakes, &plans, &ctx.control])?;
     ctx.announce(ServiceState::Ready)?;
 
-    let mut logic = ControllerLogic::new(&ctx.spec);
+    let mut logic = if ctx.args.rejoin {
+        ControllerLogic::rejoining(&ctx.spec)
+    } else {
+        ControllerLogic::new(&ctx.spec)
+    };
     let mut inbox = Vec::new();
+    let mut plan_rejected = 0u64;
     loop {
         if reactor.wait(None)?.is_terminate() {
             break;
         }
-        if ctx.run_commands()?.contains(&RunCommand::Stop) {
+        let control = ctx.run_commands()?;
+        if control.contains(&RunCommand::Stop) {
             break;
+        }
+        if control.contains(&RunCommand::Finish) {
+            ctx.set_rejected(logic.rejected() + plan_rejected);
+            ctx.announce(ServiceState::Done)?;
         }
         let mut new_plans = Vec::new();
         plans.drain(|h, segs| new_plans.push(plan_from_wire(h, segs)))?;
@@ -45,7 +55,10 @@ pub fn run(args: ServiceArgs) -> Result<()> {
                         outputs.publish(o)?;
                     }
                 }
-                Err(e) => tracing::warn!("controller: rejected plan: {e}"),
+                Err(e) => {
+                    plan_rejected += 1;
+                    tracing::warn!("controller: rejected plan: {e}");
+                }
             }
         }
         inbox.clear();
@@ -60,6 +73,13 @@ pub fn run(args: ServiceArgs) -> Result<()> {
             }
         }
     }
+    ctx.set_rejected(logic.rejected() + plan_rejected);
     ctx.announce(ServiceState::Done)?;
+    if logic.replayed() > 0 {
+        tracing::info!(
+            "controller: answered {} repeated wake-ups again",
+            logic.replayed()
+        );
+    }
     Ok(())
 }

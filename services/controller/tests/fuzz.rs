@@ -51,6 +51,7 @@ fn wake(k: u64, t: Nanos, x: f64, y: f64, theta: f64) -> Wake {
         x,
         y,
         theta,
+        ..Default::default()
     }
 }
 

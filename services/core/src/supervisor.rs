@@ -201,6 +201,21 @@ impl Supervisor {
         }
     }
 
+    /// A supervisor resuming mid-run in `phase`, switched at `switch_time` (a restarted
+    /// controller continuing from the state its last output reported).
+    pub fn resume(cfg: ControllerConfig, phase: Phase, switch_time: Option<Nanos>) -> Self {
+        Self {
+            cfg,
+            phase,
+            switch_time,
+        }
+    }
+
+    /// The run time of the switch to tracking, once it happened.
+    pub fn switch_time(&self) -> Option<Nanos> {
+        self.switch_time
+    }
+
     /// The active phase.
     pub fn phase(&self) -> Phase {
         self.phase

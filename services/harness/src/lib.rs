@@ -57,6 +57,11 @@ pub struct ServiceArgs {
     /// Speed-up of wall-clock mode.
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
+    /// This process replaces one of the run that died mid-run (`stc run --restart`): it
+    /// joins the running loop instead of waiting for `Start`, and resumes its state from
+    /// what its peers hand it.
+    #[arg(long)]
+    pub rejoin: bool,
 }
 
 /// A started service: its node, name space, scenario, counters and lifecycle ports.
@@ -151,13 +156,24 @@ impl ServiceContext {
 
     /// The launcher's commands received since the last call, in order.
     pub fn run_commands(&mut self) -> Result<Vec<RunCommand>> {
+        Ok(self
+            .run_control()?
+            .iter()
+            .filter_map(RunControl::run_command)
+            .collect())
+    }
+
+    /// The launcher's messages received since the last call, in order (with the service a
+    /// [`RunCommand::Rejoined`] is about).
+    pub fn run_control(&mut self) -> Result<Vec<RunControl>> {
         let mut out = Vec::new();
-        self.control.drain(|c| {
-            if let Some(cmd) = c.run_command() {
-                out.push(cmd);
-            }
-        })?;
+        self.control.drain(|c| out.push(*c))?;
         Ok(out)
+    }
+
+    /// Sets the count of messages this service rejected, reported with every status.
+    pub fn set_rejected(&mut self, n: u64) {
+        self.events[StatusEvent::Rejected.index()] = n;
     }
 }
 

@@ -60,6 +60,9 @@ impl LinkCounter {
 /// What each publisher says it published (from its final status).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PublisherCounts {
+    /// Messages each service says it rejected as corrupt or impossible, indexed by
+    /// [`ServiceId::code`] (the monitor's own slot is ignored: it counts its own).
+    pub rejected: [Option<u64>; 5],
     /// Measurements the plant published (uplink).
     pub uplink: Option<u64>,
     /// Commands the scheduler published (downlink).
@@ -127,6 +130,20 @@ impl LatenessStats {
     }
 }
 
+/// A service that died mid-run and was restarted (`stc run --restart on-failure`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RestartRecord {
+    /// The service.
+    pub service: String,
+    /// Simulated (run) time when the monitor learnt of the restart: the sample instant of the
+    /// latest measurement it had seen (s).
+    pub t_sim_s: f64,
+    /// The signal that killed the previous process, if it was killed.
+    pub signal: Option<i32>,
+    /// The previous process's exit code, if it exited.
+    pub exit_code: Option<i32>,
+}
+
 /// The summary of a system run: the report of `stc simulate` plus the channel accounting.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SystemSummary {
@@ -140,6 +157,13 @@ pub struct SystemSummary {
     pub channel: ChannelAccounting,
     /// Lateness of each update against its scheduled instant (wall clock only).
     pub lateness: Option<LatenessStats>,
+    /// Messages each service rejected as corrupt or impossible (non-finite, out of order,
+    /// impossible instants, unknown codes), by service name; 0 in a normal run.
+    #[serde(default)]
+    pub rejected: BTreeMap<String, u64>,
+    /// Services that died mid-run and were restarted, in order.
+    #[serde(default)]
+    pub restarts: Vec<RestartRecord>,
 }
 
 /// Why the monitor refused a message's content (it is counted in
@@ -223,6 +247,12 @@ pub struct MonitorLogic {
     controls_seen: Expect,
     predictions_seen: Expect,
     intervals_seen: Expect,
+    /// The last control output and prediction accepted (sequence number cleared): the same
+    /// message again is a repeat after a restart, not an error.
+    last_control: Option<ControlOutput>,
+    last_prediction: Option<PredictionMsg>,
+    repeats: u64,
+    restarts: Vec<RestartRecord>,
 }
 
 /// What the next message of one topic must carry.
@@ -259,7 +289,47 @@ impl MonitorLogic {
             controls_seen: Expect::default(),
             predictions_seen: Expect::default(),
             intervals_seen: Expect::default(),
+            last_control: None,
+            last_prediction: None,
+            repeats: 0,
+            restarts: Vec::new(),
         }
+    }
+
+    /// A service was restarted (a `Rejoined` from the launcher): recorded in the summary at
+    /// the sample instant of the latest measurement seen.
+    pub fn on_restart(&mut self, service: &str, signal: Option<i32>, exit_code: Option<i32>) {
+        self.restarts.push(RestartRecord {
+            service: service.to_string(),
+            t_sim_s: stc_core::time::to_seconds(self.measurements_seen.earliest),
+            signal,
+            exit_code,
+        });
+    }
+
+    /// A restart as recorded by a run (`stc report` takes them from the stored summary).
+    pub fn record_restart(&mut self, r: RestartRecord) {
+        self.restarts.push(r);
+    }
+
+    /// Control outputs and predictions received again, identical to the last one accepted
+    /// (after a restart, a peer asked again for the update in flight); not recorded twice,
+    /// not rejected.
+    pub fn repeats(&self) -> u64 {
+        self.repeats
+    }
+
+    /// True (and counted) if `msg` is the last accepted one again, sequence number aside.
+    fn is_repeat<T: ipc_types::messages::FixedMessage + PartialEq>(
+        &mut self,
+        last: Option<T>,
+        msg: &T,
+    ) -> bool {
+        let mut m = *msg;
+        m.header_mut().seq = 0;
+        let repeat = last == Some(m);
+        self.repeats += repeat as u64;
+        repeat
     }
 
     fn count(&mut self, r: Result<(), MonitorRejected>) -> Result<(), MonitorRejected> {
@@ -397,8 +467,15 @@ impl MonitorLogic {
     /// does not match the switch or lies after the horizon, or an update index other than
     /// the next one (a duplicate, or one already recorded).
     pub fn try_on_control(&mut self, o: &ControlOutput) -> Result<(), MonitorRejected> {
+        if self.is_repeat(self.last_control, o) {
+            return Ok(());
+        }
         let r = self.check_control(o);
         self.count(r)?;
+        self.last_control = Some(ControlOutput {
+            header: ipc_types::messages::Header::at(o.header.t_ns),
+            ..*o
+        });
         self.controls_seen.index = o.update_index + 1;
         self.controls.insert(o.update_index, *o);
         self.flush();
@@ -432,8 +509,15 @@ impl MonitorLogic {
     /// code, an update index other than the next one, or instants not satisfying
     /// `previous t_next ≤ t_k < t_next ≤ horizon`.
     pub fn try_on_prediction(&mut self, p: &PredictionMsg) -> Result<(), MonitorRejected> {
+        if self.is_repeat(self.last_prediction, p) {
+            return Ok(());
+        }
         let r = self.check_prediction(p);
         self.count(r)?;
+        self.last_prediction = Some(PredictionMsg {
+            header: ipc_types::messages::Header::at(p.header.t_ns),
+            ..*p
+        });
         self.predictions_seen = Expect {
             index: p.update_index + 1,
             earliest: p.t_next_ns,
@@ -652,6 +736,17 @@ impl MonitorLogic {
                 safety_stops: publishers.safety_stops.unwrap_or(0),
             },
             lateness: (clock == "wall").then(|| self.lateness()).flatten(),
+            rejected: ipc_types::messages::ServiceId::ALL
+                .iter()
+                .map(|id| {
+                    let n = match id {
+                        ipc_types::messages::ServiceId::Monitor => self.rejected,
+                        _ => publishers.rejected[id.code() as usize].unwrap_or(0),
+                    };
+                    (id.name().to_string(), n)
+                })
+                .collect(),
+            restarts: self.restarts.clone(),
         }
     }
 }
@@ -753,9 +848,15 @@ mod tests {
         assert!(m.try_on_control(&phase).is_err());
         assert!(m.try_on_control(&control(1)).is_err());
         m.try_on_control(&control(0)).unwrap();
-        // A duplicate of an output already received.
+        // The same output again (asked for again after a restart): a repeat, not recorded
+        // twice and not rejected.
+        assert_eq!(m.try_on_control(&control(0)), Ok(()));
+        assert_eq!(m.repeats(), 1);
+        // A different output for an update already received.
+        let mut other = control(0);
+        other.v += 1.0;
         assert!(matches!(
-            m.try_on_control(&control(0)),
+            m.try_on_control(&other),
             Err(MonitorRejected::UnexpectedUpdate {
                 expected: 1,
                 got: 0,
@@ -773,8 +874,10 @@ mod tests {
         assert!(m.try_on_prediction(&prediction(0, 0, horizon + 1)).is_err());
         m.try_on_prediction(&prediction(0, 0, 1_000)).unwrap();
         assert_eq!(m.updates_recorded(), 1);
-        // Already recorded.
-        assert!(m.try_on_prediction(&prediction(0, 0, 1_000)).is_err());
+        // Already recorded: the same again is a repeat, a different one an error.
+        assert_eq!(m.try_on_prediction(&prediction(0, 0, 1_000)), Ok(()));
+        assert_eq!(m.repeats(), 2);
+        assert!(m.try_on_prediction(&prediction(0, 0, 2_000)).is_err());
         // Going backwards: t_k before the previous t_next.
         assert!(m.try_on_prediction(&prediction(1, 999, 2_000)).is_err());
         let mut nan_sample = sample(0);

@@ -4,10 +4,10 @@
 use crate::records::{
     command_message, controller_message, measurement_message, plan_message, prediction_message,
 };
-use crate::{MonitorLogic, PublisherCounts, SystemSummary};
+use crate::{MonitorLogic, PublisherCounts, RestartRecord, SystemSummary};
 use anyhow::{bail, Context, Result};
 use ipc_types::convert::plan_from_wire;
-use ipc_types::messages::{GroundTruthHeader, Header, PoseSampleWire};
+use ipc_types::messages::{GroundTruthHeader, Header, PoseSampleWire, ServiceId};
 use stc_trace::Trace;
 use std::path::Path;
 
@@ -46,16 +46,20 @@ pub fn summary_of(trace: &Trace) -> Result<SystemSummary> {
     // Ground truth is grouped into the intervals between consecutive update instants (the
     // actual sample instants, which on the wall clock may be later than scheduled).
     let mut samples = trace.ground_truth.iter().peekable();
-    for (i, p) in trace.predictions.iter().enumerate() {
+    // A prediction recorded twice (sent again after a restart of the scheduler) is one
+    // update: the intervals run between distinct updates.
+    let mut predictions = trace.predictions.clone();
+    predictions.dedup_by(|b, a| {
+        (a.update_index, a.t_k_ns, a.t_next_ns, &a.reason, a.plan_version)
+            == (b.update_index, b.t_k_ns, b.t_next_ns, &b.reason, b.plan_version)
+    });
+    let predictions = &predictions;
+    for (i, p) in predictions.iter().enumerate() {
         let Some(msg) = prediction_message(p) else {
             bail!("prediction record with unknown reason {:?}", p.reason)
         };
         logic.on_prediction(&msg);
-        let end = trace
-            .predictions
-            .get(i + 1)
-            .map(|n| n.t_k_ns)
-            .unwrap_or(run.horizon_ns);
+        let end = predictions.get(i + 1).map(|n| n.t_k_ns).unwrap_or(run.horizon_ns);
         let mut interval = Vec::new();
         while let Some(s) = samples.next_if(|s| s.t_ns < end) {
             if s.t_ns >= p.t_k_ns {
@@ -72,7 +76,7 @@ pub fn summary_of(trace: &Trace) -> Result<SystemSummary> {
             update_index: p.update_index,
             interval_start_ns: p.t_k_ns,
             interval_end_ns: end,
-            is_final: (i + 1 == trace.predictions.len()) as u8,
+            is_final: (i + 1 == predictions.len()) as u8,
         };
         logic.on_ground_truth(&header, &interval);
     }
@@ -85,10 +89,25 @@ pub fn summary_of(trace: &Trace) -> Result<SystemSummary> {
             .and_then(|s| s.get(key))
             .and_then(|v| v.as_u64())
     };
+    let stored = |key: &str| trace.summary.as_ref().and_then(|s| s.get(key)).cloned();
+    let mut rejected = [None; 5];
+    if let Some(map) = stored("rejected").and_then(|v| v.as_object().cloned()) {
+        for id in ServiceId::ALL {
+            rejected[id.code() as usize] = map.get(id.name()).and_then(|v| v.as_u64());
+        }
+    }
     let publishers = PublisherCounts {
         uplink: claim("uplink_published_by_plant"),
         downlink: claim("downlink_published_by_scheduler"),
         safety_stops: claim("safety_stops"),
+        rejected,
     };
+    let restarts: Vec<RestartRecord> = match stored("restarts") {
+        Some(v) => serde_json::from_value(v).context("restarts in the stored summary")?,
+        None => Vec::new(),
+    };
+    for r in restarts {
+        logic.record_restart(r);
+    }
     Ok(logic.summary(&run.clock, publishers))
 }

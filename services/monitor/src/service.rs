@@ -152,11 +152,19 @@ pub fn run(args: ServiceArgs) -> Result<()> {
                 last_flush = Instant::now();
             }
         }
-        if ctx.run_commands()?.contains(&RunCommand::Stop) {
+        let control = ctx.run_control()?;
+        if control.iter().any(|c| c.run_command() == Some(RunCommand::Stop)) {
             break;
         }
         if finished {
             continue;
+        }
+        for c in &control {
+            if let (Some(RunCommand::Rejoined), Some(id)) = (c.run_command(), c.service_id()) {
+                let signal = (c.signal != 0).then_some(c.signal);
+                let code = (c.exit_code >= 0).then_some(c.exit_code);
+                logic.on_restart(id.name(), signal, code);
+            }
         }
         let mut items: Vec<(i64, Record)> = Vec::new();
         plans.drain(|h, segs| {
@@ -225,6 +233,9 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         })?;
         statuses.drain(|s| {
             if s.service_state() == Some(ServiceState::Done) {
+                if let Some(id) = s.service_id() {
+                    claims.rejected[id.code() as usize] = Some(s.events[StatusEvent::Rejected.index()]);
+                }
                 match s.service_id() {
                     Some(ServiceId::Plant) => {
                         claims.uplink = Some(s.published[TopicId::Measurement.index()]);
@@ -258,7 +269,13 @@ pub fn run(args: ServiceArgs) -> Result<()> {
 
         // The run is over once the last interval is in and both link publishers have said
         // how much they sent; then every publish they claim must have been seen.
-        if logic.run_complete() && claims.uplink.is_some() && claims.downlink.is_some() {
+        // Every other service reports its final counts (rejected messages) in its Done
+        // status, the controller and the generator on the launcher's Finish.
+        let all_reported = ServiceId::ALL
+            .iter()
+            .filter(|id| **id != ServiceId::Monitor)
+            .all(|id| claims.rejected[id.code() as usize].is_some());
+        if logic.run_complete() && claims.uplink.is_some() && claims.downlink.is_some() && all_reported {
             let (up, down) = logic.link_counts();
             let all_seen = claims.uplink == Some(up.publishes) && claims.downlink == Some(down.publishes);
             let grace_over = grace_deadline.is_some_and(|d| Instant::now() >= d);

@@ -4,7 +4,8 @@ use crate::wall::WallPlantLogic;
 use crate::{PlantLogic, PlantStep};
 use anyhow::Result;
 use ipc_types::messages::{
-    Command, GroundTruthHeader, Measurement, PoseSampleWire, RunCommand, ServiceId, ServiceState, StatusEvent,
+    Command, GroundTruthHeader, Measurement, PoseSampleWire, RunCommand, RunControl, ServiceId, ServiceState,
+    StatusEvent,
 };
 use stc_harness::stc_runtime::{Reactor, SlicePublisher, TopicPublisher, TopicSubscriber};
 use stc_harness::{ClockMode, ServiceArgs, ServiceContext};
@@ -62,6 +63,21 @@ fn publish_measurement(
     Ok(())
 }
 
+/// A restarted scheduler gets the measurement it must answer from the uplink's history
+/// (nothing is sent again over the link), unless the run is over (then nothing is in flight).
+fn on_rejoined(control: &[RunControl], over: bool, uplink: &TopicPublisher<Measurement>) -> Result<()> {
+    for c in control {
+        if c.run_command() == Some(RunCommand::Rejoined)
+            && c.service_id() == Some(ServiceId::Scheduler)
+            && !over
+        {
+            tracing::info!("plant: handing the measurement in flight to the restarted scheduler");
+            uplink.redeliver()?;
+        }
+    }
+    Ok(())
+}
+
 /// Runs the plant until the launcher stops it.
 pub fn run(args: ServiceArgs) -> Result<()> {
     let mut ctx = ServiceContext::start(ServiceId::Plant, args)?;
@@ -103,11 +119,12 @@ fn run_sim(
         if reactor.wait(None)?.is_terminate() {
             break;
         }
-        let control = ctx.run_commands()?;
-        if control.contains(&RunCommand::Stop) {
+        let control = ctx.run_control()?;
+        let commands_in = |cmd: RunCommand| control.iter().any(|c| c.run_command() == Some(cmd));
+        if commands_in(RunCommand::Stop) {
             break;
         }
-        if !started && control.contains(&RunCommand::Start) {
+        if !started && commands_in(RunCommand::Start) {
             started = true;
             publish_measurement(&mut uplink, times, logic.first_measurement())?;
         }
@@ -120,10 +137,12 @@ fn run_sim(
                 }
                 Err(e) => {
                     rejected += 1;
+                    ctx.set_rejected(rejected);
                     tracing::warn!("plant: rejected command: {e}");
                 }
             }
         }
+        on_rejoined(&control, logic.is_over(), &uplink)?;
     }
     if rejected > 0 {
         tracing::warn!("plant: {rejected} commands rejected");
@@ -168,6 +187,7 @@ fn run_wall(
     let run_time = |epoch: Instant| (epoch.elapsed().as_secs_f64() * speed * 1e9) as i64;
     let wall_of = |epoch: Instant, t: i64| epoch + Duration::from_secs_f64(t as f64 * 1e-9 / speed);
     let mut inbox = Vec::new();
+    let mut rejected = 0u64;
     loop {
         // The next thing due: a sample, or the safety stop if the command is late.
         let due = match (logic.deadline(), logic.safety_deadline()) {
@@ -181,11 +201,12 @@ fn run_wall(
         if wake.is_terminate() {
             break;
         }
-        let control = ctx.run_commands()?;
-        if control.contains(&RunCommand::Stop) {
+        let control = ctx.run_control()?;
+        let commands_in = |cmd: RunCommand| control.iter().any(|c| c.run_command() == Some(cmd));
+        if commands_in(RunCommand::Stop) {
             break;
         }
-        if epoch.is_none() && control.contains(&RunCommand::Start) {
+        if epoch.is_none() && commands_in(RunCommand::Start) {
             epoch = Some(Instant::now());
             publish_measurement(&mut uplink, times, logic.first_measurement())?;
         }
@@ -194,9 +215,12 @@ fn run_wall(
         commands.drain(|c| inbox.push(*c))?;
         for cmd in &inbox {
             if let Err(err) = logic.on_command(cmd, run_time(e)) {
+                rejected += 1;
+                ctx.set_rejected(rejected);
                 tracing::warn!("plant: rejected command: {err}");
             }
         }
+        on_rejoined(&control, logic.is_over(), &uplink)?;
         if logic.on_safety_deadline(run_time(e)) {
             tracing::warn!("plant: no command within the safety timeout: robot stopped");
             ctx.events[StatusEvent::SafetyStops.index()] = logic.safety_stops();

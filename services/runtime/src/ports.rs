@@ -53,6 +53,12 @@ impl Counters {
         self.0.received[topic.index()].get()
     }
 
+    /// Sets the publish count of one topic (a restarted process continuing its
+    /// predecessor's count, see [`TopicPublisher::resume_numbering`]).
+    pub fn set_published(&self, topic: TopicId, n: u64) {
+        self.0.published[topic.index()].set(n);
+    }
+
     fn add_published(&self, topic: TopicId) {
         let c = &self.0.published[topic.index()];
         c.set(c.get() + 1);
@@ -170,6 +176,25 @@ impl<T: FixedMessage> TopicPublisher<T> {
     /// Messages published so far (= the last sequence number).
     pub fn published(&self) -> u64 {
         self.seq
+    }
+
+    /// Continues the numbering of a predecessor that published `n` messages (a restarted
+    /// process): the next message gets sequence number `n + 1`, and the process's count of
+    /// this topic becomes `n`, so subscribers see no gap and no reordering.
+    pub fn resume_numbering(&mut self, n: u64) {
+        self.seq = n;
+        self.counters.set_published(T::TOPIC, n);
+    }
+
+    /// Connects to subscribers that appeared since the last send (delivering the topic's
+    /// history to them) and notifies every listener, so that a restarted subscriber wakes and
+    /// finds it. Nothing is published.
+    pub fn redeliver(&self) -> Result<()> {
+        Connectable::update_connections(self)?;
+        self.notifier
+            .notify()
+            .with_context(|| format!("notifying on {}", self.topic.service_name()))?;
+        Ok(())
     }
 
     /// The open topic.
@@ -360,6 +385,16 @@ where
     /// Messages published so far (= the last sequence number).
     pub fn published(&self) -> u64 {
         self.seq
+    }
+
+    /// Connects to subscribers that appeared since the last send (delivering the topic's
+    /// history to them) and notifies every listener. Nothing is published.
+    pub fn redeliver(&self) -> Result<()> {
+        Connectable::update_connections(self)?;
+        self.notifier
+            .notify()
+            .with_context(|| format!("notifying on {}", self.topic.service_name()))?;
+        Ok(())
     }
 
     /// The open topic.

@@ -94,12 +94,21 @@ pub struct SchedulerLogic {
     /// True once a command reached the horizon.
     over: bool,
     rejected: u64,
+    /// The controller's state after the last accepted output (phase, has_switch, switch
+    /// time), handed to the controller with every wake-up.
+    context: (u8, u8, Nanos),
+    /// A restarted scheduler that has not taken up the loop yet (see
+    /// [`rejoining`](Self::rejoining)).
+    resuming: bool,
 }
 
 impl SchedulerLogic {
     /// A scheduler for a scenario.
     pub fn new(spec: RunSpec) -> Self {
+        let initial = stc_core::Supervisor::new(spec.controller).phase().code();
         Self {
+            context: (initial, 0, 0),
+            resuming: false,
             spec,
             plan: None,
             waiting: None,
@@ -109,6 +118,23 @@ impl SchedulerLogic {
             over: false,
             rejected: 0,
         }
+    }
+
+    /// A scheduler restarted mid-run: it takes up the loop at the first measurement it gets
+    /// (the one in flight, re-delivered from the uplink's history), whatever its update
+    /// index, and learns the controller's state from the controller's next output.
+    pub fn rejoining(spec: RunSpec) -> Self {
+        Self {
+            context: (Wake::CONTEXT_UNKNOWN, 0, 0),
+            resuming: true,
+            ..Self::new(spec)
+        }
+    }
+
+    /// The wake-up of the update being served, if its control is still awaited (to ask a
+    /// restarted controller again).
+    pub fn in_flight(&self) -> Option<Wake> {
+        self.serving.map(|m| self.wake_for(&m))
     }
 
     /// Messages refused so far (measurements, control outputs and stale plans).
@@ -159,6 +185,10 @@ impl SchedulerLogic {
     pub fn on_measurement(&mut self, m: &Measurement) -> Result<Option<Wake>, SchedulerRejected> {
         let r = self.check_measurement(m);
         self.count(r)?;
+        if self.resuming {
+            self.resuming = false;
+            self.next_measurement = m.update_index;
+        }
         self.next_measurement += 1;
         if self.plan.is_none() {
             self.waiting = Some(*m);
@@ -174,13 +204,25 @@ impl SchedulerLogic {
         if self.over {
             return Err(SchedulerRejected::RunOver(m.update_index));
         }
+        let horizon = self.spec.trigger.horizon;
+        if self.resuming {
+            return if (0..=horizon).contains(&m.sample_time_ns) {
+                Ok(())
+            } else {
+                Err(SchedulerRejected::BadSampleTime {
+                    index: m.update_index,
+                    got: m.sample_time_ns,
+                    earliest: 0,
+                    horizon,
+                })
+            };
+        }
         if m.update_index != self.next_measurement || self.serving.is_some() || self.waiting.is_some() {
             return Err(SchedulerRejected::UnexpectedMeasurement {
                 expected: self.next_measurement,
                 got: m.update_index,
             });
         }
-        let horizon = self.spec.trigger.horizon;
         if m.sample_time_ns < self.earliest_sample || m.sample_time_ns > horizon {
             return Err(SchedulerRejected::BadSampleTime {
                 index: m.update_index,
@@ -194,6 +236,11 @@ impl SchedulerLogic {
 
     fn serve(&mut self, m: Measurement) -> Wake {
         self.serving = Some(m);
+        self.wake_for(&m)
+    }
+
+    fn wake_for(&self, m: &Measurement) -> Wake {
+        let (prev_phase, prev_has_switch, prev_switch_time_ns) = self.context;
         Wake {
             header: Header::at(m.sample_time_ns),
             update_index: m.update_index,
@@ -201,6 +248,9 @@ impl SchedulerLogic {
             x: m.x,
             y: m.y,
             theta: m.theta,
+            prev_phase,
+            prev_has_switch,
+            prev_switch_time_ns,
         }
     }
 
@@ -227,6 +277,7 @@ impl SchedulerLogic {
             out.velocity(),
         );
         self.serving = None;
+        self.context = (out.phase, out.has_switch, out.switch_time_ns);
         self.earliest_sample = p.next;
         self.over = p.next >= self.spec.trigger.horizon;
         let prediction = PredictionMsg {

@@ -32,15 +32,24 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     ctx.connect(&[&uplink, &outputs, &plans, &ctx.control])?;
     ctx.announce(ServiceState::Ready)?;
 
-    let mut logic = SchedulerLogic::new(ctx.spec.clone());
+    let mut logic = if ctx.args.rejoin {
+        SchedulerLogic::rejoining(ctx.spec.clone())
+    } else {
+        SchedulerLogic::new(ctx.spec.clone())
+    };
+    // A restarted scheduler continues its predecessor's numbering from the first measurement
+    // it takes up (one command and one prediction per update).
+    let mut renumber = ctx.args.rejoin;
     let mut measurements = Vec::new();
     let mut controls = Vec::new();
-    let mut rejected = 0u64;
+    // Plans refused on the wire (the logic counts everything else it refuses).
+    let mut wire_rejected = 0u64;
     loop {
         if reactor.wait(None)?.is_terminate() {
             break;
         }
-        if ctx.run_commands()?.contains(&RunCommand::Stop) {
+        let control = ctx.run_control()?;
+        if control.iter().any(|c| c.run_command() == Some(RunCommand::Stop)) {
             break;
         }
         let mut new_plans = Vec::new();
@@ -53,7 +62,7 @@ pub fn run(args: ServiceArgs) -> Result<()> {
                     }
                 }
                 Err(e) => {
-                    rejected += 1;
+                    wire_rejected += 1;
                     tracing::warn!("scheduler: rejected plan: {e}");
                 }
             }
@@ -61,15 +70,19 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         measurements.clear();
         uplink.drain(|m| measurements.push(*m))?;
         for m in &measurements {
-            match logic.on_measurement(m) {
+            let r = logic.on_measurement(m);
+            if r.is_ok() && renumber {
+                renumber = false;
+                downlink.resume_numbering(m.update_index);
+                predictions.resume_numbering(m.update_index);
+                tracing::info!("scheduler: rejoined the run at update {}", m.update_index);
+            }
+            match r {
                 Ok(Some(w)) => {
                     wake.publish(w)?;
                 }
                 Ok(None) => {}
-                Err(e) => {
-                    rejected += 1;
-                    tracing::warn!("scheduler: rejected measurement: {e}");
-                }
+                Err(e) => tracing::warn!("scheduler: rejected measurement: {e}"),
             }
         }
         controls.clear();
@@ -80,16 +93,35 @@ pub fn run(args: ServiceArgs) -> Result<()> {
                     predictions.publish(p)?;
                     downlink.publish(cmd)?;
                     if logic.is_last(&cmd) {
+                        ctx.set_rejected(logic.rejected() + wire_rejected);
                         ctx.announce(ServiceState::Done)?;
                     }
                 }
-                Err(e) => {
-                    rejected += 1;
-                    tracing::warn!("scheduler: rejected control output: {e}");
+                Err(e) => tracing::warn!("scheduler: rejected control output: {e}"),
+            }
+        }
+        // After the inputs are drained: an output that reached us before its controller died
+        // is not asked for again.
+        for c in &control {
+            match (c.run_command(), c.service_id()) {
+                (Some(RunCommand::Rejoined), Some(ServiceId::Controller)) => {
+                    if let Some(w) = logic.in_flight() {
+                        tracing::info!(
+                            "scheduler: asking the restarted controller again for update {}",
+                            w.update_index
+                        );
+                        wake.publish(w)?;
+                    }
                 }
+                (Some(RunCommand::Finish), _) => {
+                    ctx.set_rejected(logic.rejected() + wire_rejected);
+                    ctx.announce(ServiceState::Done)?;
+                }
+                _ => {}
             }
         }
     }
+    let rejected = logic.rejected() + wire_rejected;
     if rejected > 0 {
         tracing::warn!("scheduler: {rejected} messages rejected");
     }

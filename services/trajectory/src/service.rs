@@ -31,7 +31,16 @@ pub fn run(args: ServiceArgs) -> Result<()> {
             let (header, segments) = logic.message(0);
             plans.publish(header, &segments)?;
         }
+        // A restarted service gets the plan from the topic's history.
+        if started && control.contains(&RunCommand::Rejoined) {
+            plans.redeliver()?;
+        }
+        if control.contains(&RunCommand::Finish) {
+            ctx.set_rejected(logic.rejected());
+            ctx.announce(ServiceState::Done)?;
+        }
     }
+    ctx.set_rejected(logic.rejected());
     ctx.announce(ServiceState::Done)?;
     Ok(())
 }
