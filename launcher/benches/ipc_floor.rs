@@ -635,6 +635,7 @@ mod role {
                         x: m.x,
                         y: m.y,
                         theta: m.theta,
+                        ..Default::default()
                     })?;
                 }
             }

@@ -88,8 +88,10 @@ impl RunArgs {
 
 /// How long every service may take to come up.
 const STARTUP_TIMEOUT: Duration = Duration::from_secs(20);
-/// How long services get to exit after Stop before they are killed.
-const STOP_GRACE: Duration = Duration::from_millis(500);
+/// How long services get to exit after Stop before they are killed. Normally they exit in
+/// milliseconds; the monitor finalises the trace then, at nice 19 in sim mode, which on a
+/// loaded machine took longer than 500 ms.
+const STOP_GRACE: Duration = Duration::from_secs(3);
 
 /// Validates everything the user gave before any process starts.
 fn prepare(args: &RunArgs) -> Result<(stc_core::Scenario, PathBuf), CommandError> {
