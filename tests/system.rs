@@ -508,3 +508,194 @@ fn a_silent_remote_centre_makes_the_plant_stop_the_robot() {
     // The run went on after the remote centre came back.
     assert!(run["updates"].as_u64().unwrap() >= 3, "{run}");
 }
+
+/// `stc run ARGS`, its stdout in a file (a long summary cannot fill a pipe), within `limit`:
+/// `None` if it had not ended by then (it is killed).
+fn run_within(args: &[&str], limit: Duration) -> Option<Output> {
+    let dir = tempfile::tempdir().unwrap();
+    let (out_path, err_path) = (dir.path().join("stdout"), dir.path().join("stderr"));
+    let mut child = stc()
+        .args(args)
+        .stdout(std::fs::File::create(&out_path).unwrap())
+        .stderr(std::fs::File::create(&err_path).unwrap())
+        .spawn()
+        .expect("stc starts");
+    let status = wait_with_deadline(&mut child, limit)?;
+    Some(Output {
+        status,
+        stdout: std::fs::read(&out_path).unwrap(),
+        stderr: std::fs::read(&err_path).unwrap(),
+    })
+}
+
+/// A scenario file: a preset with a `[channel]` section appended.
+fn with_channel(dir: &Path, preset: &str, channel: &str) -> PathBuf {
+    let mut text = String::from_utf8(output(&["presets", "--show", preset]).stdout).unwrap();
+    assert!(!text.contains("[channel]"));
+    text.push_str(channel);
+    let path = dir.join(format!("{preset}-channel.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// One `stc run` of a `[channel]` scenario against `stc simulate`: every field of the report
+/// equal (the channel statistics included), every transmission (retransmissions, lost ones
+/// and duplicate copies included) one access the monitor saw, and the trace replays to the
+/// same summary. Returns the summary.
+fn check_channel_against_simulate(scenario: &Path, trigger: &str) -> Value {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let out_s = out.to_string_lossy().to_string();
+    let scenario = scenario.to_string_lossy().to_string();
+    let sim = json(&output(&[
+        "simulate",
+        "--scenario",
+        &scenario,
+        "--trigger",
+        trigger,
+        "--json",
+    ]));
+    let args = [
+        "run",
+        "--scenario",
+        &scenario,
+        "--trigger",
+        trigger,
+        "--out",
+        &out_s,
+        "--json",
+    ];
+    let o = run_within(&args, Duration::from_secs(600))
+        .unwrap_or_else(|| panic!("{scenario} {trigger}: the run did not end (deadlock?)"));
+    let run = json(&o);
+    let summary = read_json(&out.join("summary.json"));
+    assert_eq!(run, summary, "stdout and summary.json differ");
+    for (key, value) in sim.as_object().unwrap() {
+        assert_eq!(&summary[key], value, "{scenario} {trigger}: field {key} differs");
+    }
+    let ch = &summary["channel"];
+    let n = |v: &Value| v.as_u64().unwrap();
+    let (up, down) = (n(&ch["uplink_transmissions"]), n(&ch["downlink_transmissions"]));
+    assert_eq!(n(&summary["uplink_publishes"]), up);
+    assert_eq!(n(&summary["downlink_publishes"]), down);
+    assert_eq!(n(&summary["wireless_accesses"]), up + down);
+    assert_eq!(n(&summary["uplink_published_by_plant"]), up);
+    assert_eq!(n(&summary["downlink_published_by_scheduler"]), down);
+    assert_eq!(n(&summary["unaccounted_publishes"]), 0);
+    // Every update is one delivered measurement and one command; every loss but possibly the
+    // last (whose timeout reaches the horizon) is followed by one retransmission.
+    let updates = n(&summary["updates"]);
+    let lost = n(&ch["uplink_lost"]) + n(&ch["downlink_lost"]);
+    assert!(down >= updates && updates >= n(&ch["downlink_lost"]), "{ch}");
+    let retransmissions = n(&ch["retransmissions"]);
+    assert!(retransmissions == lost || retransmissions + 1 == lost, "{ch}");
+    // Accesses: a measurement per update, per uplink loss and possibly one too late for any
+    // command, a command per update, and every duplicate copy.
+    let extra = (up + down).checked_sub(2 * updates + n(&ch["uplink_lost"]) + n(&ch["duplicates"]));
+    assert!(matches!(extra, Some(0 | 1)), "{ch}");
+    let trace = out.join("trace.mcap");
+    let report = json(&output(&["report", &trace.to_string_lossy(), "--json"]));
+    assert_eq!(report, summary, "{trigger}: stc report differs from summary.json");
+    assert!(processes_mentioning(&out_s).is_empty(), "processes left behind");
+    summary
+}
+
+#[test]
+fn the_lossy_channel_scenario_runs_identically_through_the_system() {
+    let scenario = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/p3dx-lossy-channel.toml"
+    ));
+    for rule in ["lyapunov", "error:0.5", "periodic:0.1"] {
+        let s = check_channel_against_simulate(scenario, rule);
+        let ch = &s["channel"];
+        // 20 % loss each way: losses and retransmissions happen (and were matched above).
+        assert!(ch["uplink_lost"].as_u64().unwrap() > 0, "{rule}: {ch}");
+        assert!(ch["downlink_lost"].as_u64().unwrap() > 0, "{rule}: {ch}");
+        assert!(ch["retransmissions"].as_u64().unwrap() > 0, "{rule}: {ch}");
+    }
+}
+
+#[test]
+fn a_bursty_duplicating_channel_without_compensation_runs_identically() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = with_channel(
+        dir.path(),
+        "paper-experiment",
+        r#"
+[channel]
+compensate_delay = false
+seed = 5
+
+[channel.uplink]
+delay_s = 0.004
+jitter_s = 0.003
+duplicate_p = 0.1
+
+[channel.uplink.loss]
+kind = "gilbert-elliott"
+p_good_to_bad = 0.1
+p_bad_to_good = 0.3
+loss_good = 0.02
+loss_bad = 0.7
+
+[channel.downlink]
+delay_s = 0.002
+jitter_s = 0.001
+duplicate_p = 0.1
+
+[channel.downlink.loss]
+kind = "independent"
+p = 0.15
+"#,
+    );
+    for rule in ["lyapunov", "error:0.25", "periodic:1"] {
+        let s = check_channel_against_simulate(&scenario, rule);
+        let ch = &s["channel"];
+        assert!(ch["uplink_lost"].as_u64().unwrap() > 0, "{rule}: {ch}");
+        assert!(ch["duplicates"].as_u64().unwrap() > 0, "{rule}: {ch}");
+    }
+}
+
+#[test]
+fn a_dead_link_ends_the_run_at_the_horizon_without_deadlock() {
+    let dir = tempfile::tempdir().unwrap();
+    let dead = |direction: &str, other: &str| {
+        format!(
+            "\n[channel]\nseed = 1\n\n[channel.{direction}]\ndelay_s = 0.005\n\n[channel.{direction}.loss]\nkind = \"independent\"\np = 1.0\n\n[channel.{other}]\ndelay_s = 0.005\n"
+        )
+    };
+    // Nothing gets through the uplink: no update at all, the robot resends every timeout.
+    let up = with_channel(dir.path(), "paper-reach", &dead("uplink", "downlink"));
+    let s = check_channel_against_simulate(&up, "lyapunov");
+    let ch = &s["channel"];
+    assert_eq!(s["updates"].as_u64().unwrap(), 0);
+    assert_eq!(ch["downlink_transmissions"].as_u64().unwrap(), 0);
+    assert_eq!(ch["uplink_lost"], ch["uplink_transmissions"]);
+    assert!(ch["uplink_transmissions"].as_u64().unwrap() > 1000, "{ch}");
+    // Every command is lost: updates are made, none reaches the robot.
+    let sub = tempfile::tempdir().unwrap();
+    let down = with_channel(sub.path(), "paper-reach", &dead("downlink", "uplink"));
+    let s = check_channel_against_simulate(&down, "periodic:1");
+    let ch = &s["channel"];
+    assert!(s["updates"].as_u64().unwrap() > 0);
+    assert_eq!(ch["downlink_lost"], ch["downlink_transmissions"]);
+}
+
+#[test]
+fn a_channel_scenario_on_the_wall_clock_exits_2_before_anything_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("never");
+    let o = output(&[
+        "run",
+        "--scenario",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/p3dx-lossy-channel.toml"),
+        "--clock",
+        "wall",
+        "--out",
+        &out.to_string_lossy(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("[channel]"));
+    assert!(!out.exists(), "output folder was created");
+}

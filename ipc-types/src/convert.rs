@@ -4,7 +4,8 @@
 //! arrives bit for bit in the next: the five-process run equals the in-process simulation.
 
 use crate::messages::{
-    ControlOutput, GroundTruthHeader, Header, Measurement, PlanHeader, PlanSegmentWire, PoseSampleWire,
+    ControlOutput, GroundTruthHeader, Header, LinkInfo, Measurement, PlanHeader, PlanSegmentWire,
+    PoseSampleWire,
 };
 use stc_core::plan::{Plan, Segment};
 use stc_core::plant::PoseSample;
@@ -204,6 +205,195 @@ impl ControlOutput {
     }
 }
 
+/// Why a transmission's [`LinkInfo`] is not one the emulated channel can have produced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum LinkError {
+    /// `link_seq == 0`: not sent over the emulated channel, on a run that has one.
+    #[error("transmission not sent over the emulated channel (link sequence 0)")]
+    NotOnChannel,
+    /// A 0/1 flag with another value.
+    #[error("link flag `{field}` is {value}, expected 0 or 1")]
+    BadFlag {
+        /// Which flag.
+        field: &'static str,
+        /// The value found.
+        value: u8,
+    },
+    /// A lost transmission marked as the copy of a duplicate (only delivered ones are).
+    #[error("lost transmission {0} marked as a duplicate")]
+    LostDuplicate(u64),
+    /// An arrival before the send, later than the link's largest delay, or a lost one with an
+    /// arrival instant.
+    #[error(
+        "transmission {seq} sent at {send} ns cannot arrive at {arrival} ns (largest delay {max_delay} ns)"
+    )]
+    BadArrival {
+        /// Its link sequence number.
+        seq: u64,
+        /// `send_ns`.
+        send: i64,
+        /// `arrival_ns`.
+        arrival: i64,
+        /// The link's largest delay.
+        max_delay: i64,
+    },
+    /// A sequence number that is neither the next one nor the last one (a duplicate).
+    #[error("link sequence {got} while expecting {expected}")]
+    UnknownSequence {
+        /// The next number expected.
+        expected: u64,
+        /// The number received.
+        got: u64,
+    },
+    /// The copy of a duplicate that differs from the transmission it copies, or a third copy.
+    #[error("duplicate of transmission {0} does not match it")]
+    BadDuplicate(u64),
+    /// Sent before the previous transmission.
+    #[error("transmission {seq} sent at {got} ns, before the previous one at {last} ns")]
+    TimeBackwards {
+        /// Its link sequence number.
+        seq: u64,
+        /// The previous transmission's send instant.
+        last: i64,
+        /// This one's.
+        got: i64,
+    },
+}
+
+/// What a valid transmission is, to its receiver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkEvent {
+    /// A new transmission that arrived: act on it.
+    Delivered,
+    /// A new transmission the channel lost: nothing arrived.
+    Lost,
+    /// The second copy of the last transmission: discard it.
+    Duplicate,
+}
+
+/// The receiving side of one direction of the emulated channel: checks each transmission's
+/// [`LinkInfo`] against the previous one.
+///
+/// [`check`](Self::check) changes nothing; [`commit`](Self::commit) records a transmission
+/// once every other check of the receiver has passed, so a refused message leaves the
+/// receiver exactly as before.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LinkReceiver {
+    max_delay: i64,
+    last: Option<LinkInfo>,
+    last_duplicated: bool,
+}
+
+impl LinkReceiver {
+    /// A receiver for a link whose largest delay is `max_delay` ns.
+    pub fn new(max_delay: i64) -> Self {
+        Self {
+            max_delay,
+            last: None,
+            last_duplicated: false,
+        }
+    }
+
+    /// The last transmission recorded, if any.
+    pub fn last(&self) -> Option<&LinkInfo> {
+        self.last.as_ref()
+    }
+
+    /// What `link` is, or why it is impossible: flags other than 0/1, a lost duplicate, an
+    /// arrival outside `[send, send + largest delay]` (or any arrival but
+    /// [`LinkInfo::NEVER`] when lost), a sequence number other than the next one (or, for a
+    /// duplicate, the last one), a duplicate that differs from what it copies or a second
+    /// duplicate, a send instant before the previous one.
+    pub fn check(&self, link: &LinkInfo) -> Result<LinkEvent, LinkError> {
+        if !link.on_channel() {
+            return Err(LinkError::NotOnChannel);
+        }
+        for (field, value) in [("delivered", link.delivered), ("duplicate", link.duplicate)] {
+            if value > 1 {
+                return Err(LinkError::BadFlag { field, value });
+            }
+        }
+        if link.delivered == 0 && link.duplicate == 1 {
+            return Err(LinkError::LostDuplicate(link.link_seq));
+        }
+        let arrival_ok = if link.delivered == 1 {
+            link.arrival_ns >= link.send_ns && link.arrival_ns - link.send_ns <= self.max_delay
+        } else {
+            link.arrival_ns == LinkInfo::NEVER
+        };
+        if !arrival_ok {
+            return Err(LinkError::BadArrival {
+                seq: link.link_seq,
+                send: link.send_ns,
+                arrival: link.arrival_ns,
+                max_delay: self.max_delay,
+            });
+        }
+        let last_seq = self.last.map_or(0, |l| l.link_seq);
+        if link.duplicate == 1 {
+            let copy = LinkInfo {
+                duplicate: 0,
+                ..*link
+            };
+            return match self.last {
+                Some(l) if l.link_seq == link.link_seq && l == copy && !self.last_duplicated => {
+                    Ok(LinkEvent::Duplicate)
+                }
+                Some(l) if l.link_seq == link.link_seq => Err(LinkError::BadDuplicate(link.link_seq)),
+                _ => Err(LinkError::UnknownSequence {
+                    expected: last_seq,
+                    got: link.link_seq,
+                }),
+            };
+        }
+        if link.link_seq != last_seq.saturating_add(1) {
+            return Err(LinkError::UnknownSequence {
+                expected: last_seq.saturating_add(1),
+                got: link.link_seq,
+            });
+        }
+        if let Some(l) = self.last {
+            if link.send_ns < l.send_ns {
+                return Err(LinkError::TimeBackwards {
+                    seq: link.link_seq,
+                    last: l.send_ns,
+                    got: link.send_ns,
+                });
+            }
+        }
+        Ok(if link.delivered == 1 {
+            LinkEvent::Delivered
+        } else {
+            LinkEvent::Lost
+        })
+    }
+
+    /// Records a transmission [`check`](Self::check) accepted as `event`.
+    pub fn commit(&mut self, link: &LinkInfo, event: LinkEvent) {
+        match event {
+            LinkEvent::Duplicate => self.last_duplicated = true,
+            LinkEvent::Delivered | LinkEvent::Lost => {
+                self.last = Some(*link);
+                self.last_duplicated = false;
+            }
+        }
+    }
+
+    /// [`check`](Self::check), then [`commit`](Self::commit) if valid.
+    pub fn accept(&mut self, link: &LinkInfo) -> Result<LinkEvent, LinkError> {
+        let e = self.check(link)?;
+        self.commit(link, e);
+        Ok(e)
+    }
+}
+
+impl Measurement {
+    /// The command the robot holds (an emulated channel's measurements carry it).
+    pub fn held(&self) -> Velocity {
+        Velocity::new(self.held_v, self.held_w)
+    }
+}
+
 impl From<&PoseSample> for PoseSampleWire {
     fn from(s: &PoseSample) -> Self {
         PoseSampleWire {
@@ -248,6 +438,114 @@ mod tests {
             reference_epoch_ns: 7,
             ..Default::default()
         }
+    }
+
+    fn sent(seq: u64, send: i64, arrival: Option<i64>) -> LinkInfo {
+        LinkInfo {
+            link_seq: seq,
+            send_ns: send,
+            arrival_ns: arrival.unwrap_or(LinkInfo::NEVER),
+            attempt: 0,
+            delivered: arrival.is_some() as u8,
+            duplicate: 0,
+        }
+    }
+
+    #[test]
+    fn link_sequences_and_instants_are_validated() {
+        let mut r = LinkReceiver::new(7);
+        assert_eq!(r.check(&LinkInfo::default()), Err(LinkError::NotOnChannel));
+        // The first transmission is number 1.
+        assert!(matches!(
+            r.check(&sent(2, 0, Some(5))),
+            Err(LinkError::UnknownSequence { expected: 1, got: 2 })
+        ));
+        assert_eq!(r.accept(&sent(1, 0, Some(5))), Ok(LinkEvent::Delivered));
+        let dup = LinkInfo {
+            duplicate: 1,
+            ..sent(1, 0, Some(5))
+        };
+        assert_eq!(r.check(&dup), Ok(LinkEvent::Duplicate));
+        // A duplicate that differs from what it copies.
+        assert_eq!(
+            r.check(&LinkInfo { arrival_ns: 6, ..dup }),
+            Err(LinkError::BadDuplicate(1))
+        );
+        assert_eq!(r.accept(&dup), Ok(LinkEvent::Duplicate));
+        // A third copy.
+        assert_eq!(r.check(&dup), Err(LinkError::BadDuplicate(1)));
+        // A gap, a step back, a duplicate of an unknown transmission.
+        assert!(matches!(
+            r.check(&sent(3, 10, Some(15))),
+            Err(LinkError::UnknownSequence { expected: 2, got: 3 })
+        ));
+        assert!(matches!(
+            r.check(&sent(1, 10, Some(15))),
+            Err(LinkError::UnknownSequence { .. })
+        ));
+        assert!(matches!(
+            r.check(&LinkInfo {
+                duplicate: 1,
+                ..sent(2, 10, Some(15))
+            }),
+            Err(LinkError::UnknownSequence { .. })
+        ));
+        // Time going backwards.
+        assert!(matches!(
+            r.check(&sent(2, -1, Some(0))),
+            Err(LinkError::TimeBackwards { last: 0, got: -1, .. })
+        ));
+        // Arrivals: before the send, beyond the largest delay, a lost one that arrives.
+        for bad in [
+            sent(2, 10, Some(9)),
+            sent(2, 10, Some(18)),
+            LinkInfo {
+                arrival_ns: 12,
+                ..sent(2, 10, None)
+            },
+        ] {
+            assert!(
+                matches!(r.check(&bad), Err(LinkError::BadArrival { .. })),
+                "{bad:?}"
+            );
+        }
+        assert!(matches!(
+            r.check(&LinkInfo {
+                delivered: 2,
+                ..sent(2, 10, Some(12))
+            }),
+            Err(LinkError::BadFlag {
+                field: "delivered",
+                value: 2
+            })
+        ));
+        assert_eq!(
+            r.check(&LinkInfo {
+                duplicate: 1,
+                ..sent(2, 10, None)
+            }),
+            Err(LinkError::LostDuplicate(2))
+        );
+        // None of the refusals changed the receiver.
+        assert_eq!(r.last(), Some(&sent(1, 0, Some(5))));
+        assert_eq!(r.accept(&sent(2, 10, None)), Ok(LinkEvent::Lost));
+        assert_eq!(r.accept(&sent(3, 10, Some(17))), Ok(LinkEvent::Delivered));
+    }
+
+    #[test]
+    fn measurements_carry_a_finite_held_command() {
+        let m = Measurement {
+            held_v: 0.5,
+            held_w: -0.1,
+            ..Default::default()
+        };
+        assert!(m.is_finite());
+        assert_eq!(m.held(), Velocity::new(0.5, -0.1));
+        assert!(!Measurement {
+            held_w: f64::NAN,
+            ..m
+        }
+        .is_finite());
     }
 
     #[test]

@@ -162,6 +162,10 @@ mod tests {
         assert_eq!(offset_of!(PlanHeader, header), 0);
         assert_eq!(offset_of!(GroundTruthHeader, header), 0);
         assert_eq!(size_of::<Header>(), 16);
+        // On the wireless link: the emulated channel's metadata included.
+        assert_eq!(size_of::<LinkInfo>(), 32);
+        assert_eq!(size_of::<Measurement>(), 104);
+        assert_eq!(size_of::<Command>(), 96);
         assert_eq!(size_of::<PoseSampleWire>(), 32);
         assert_eq!(size_of::<PlanSegmentWire>(), 24);
         assert_eq!(

@@ -89,10 +89,48 @@ macro_rules! fixed_message {
     };
 }
 
+/// What the emulated wireless channel did to one transmission, carried by every
+/// [`Measurement`] and [`Command`].
+///
+/// The channel is emulated on the sending side: the sender draws the transmission's fate from
+/// its seeded stream and publishes it anyway, marked, so that the monitor accounts for every
+/// access (a lost message used airtime too) and the receiver knows, in lockstep, that nothing
+/// arrived. A receiver never acts on a lost copy or on the second copy of a duplicate.
+/// Without a `[channel]` section every field is 0 (`link_seq == 0`: not on an emulated link).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("stc.LinkInfo.v1")]
+pub struct LinkInfo {
+    /// The direction's transmission number: 1 for the first, +1 per transmission; the second
+    /// copy of a duplicated transmission repeats it. A gap or a step back is impossible.
+    pub link_seq: u64,
+    /// Run time (ns) at which the transmission was sent.
+    pub send_ns: i64,
+    /// Run time (ns) at which it arrives, [`LinkInfo::NEVER`] when lost.
+    pub arrival_ns: i64,
+    /// Measurements: 0 when sent at a commanded instant, `n` for the `n`-th consecutive
+    /// resend after a retransmit timeout. Commands: always 0.
+    pub attempt: u32,
+    /// 1 if the transmission arrives, 0 if the channel lost it.
+    pub delivered: u8,
+    /// 1 for the second copy of a transmission the channel delivered twice, else 0.
+    pub duplicate: u8,
+}
+
+impl LinkInfo {
+    /// The arrival instant of a lost transmission.
+    pub const NEVER: i64 = i64::MAX;
+
+    /// True on an emulated channel.
+    pub fn on_channel(&self) -> bool {
+        self.link_seq != 0
+    }
+}
+
 /// Uplink, robot → remote centre: the pose sampled at an update instant.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("stc.Measurement.v1")]
+#[type_name("stc.Measurement.v2")]
 pub struct Measurement {
     /// Common header.
     pub header: Header,
@@ -104,18 +142,27 @@ pub struct Measurement {
     pub y: f64,
     /// Heading (rad).
     pub theta: f64,
-    /// Index of the update this sample belongs to (0 = the initial sample).
+    /// Index of the update this sample belongs to (0 = the initial sample). On an emulated
+    /// channel: the update it starts if it gets through in time; a resend after a lost
+    /// measurement repeats the index, one after a lost command takes the next.
     pub update_index: u64,
+    /// On an emulated channel: the linear velocity the robot holds (m/s), for the
+    /// controller's delay compensation; 0 otherwise.
+    pub held_v: f64,
+    /// On an emulated channel: the angular velocity the robot holds (rad/s); 0 otherwise.
+    pub held_w: f64,
+    /// What the channel did to this transmission.
+    pub link: LinkInfo,
 }
 fixed_message!(Measurement, TopicId::Measurement, |m| all_finite(&[
-    m.x, m.y, m.theta
+    m.x, m.y, m.theta, m.held_v, m.held_w
 ]));
 
 /// Downlink, scheduler → robot: the control to apply until the next update, and when to
 /// sample next.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("stc.Command.v1")]
+#[type_name("stc.Command.v2")]
 pub struct Command {
     /// Common header.
     pub header: Header,
@@ -125,12 +172,15 @@ pub struct Command {
     pub v: f64,
     /// Angular velocity (rad/s).
     pub w: f64,
-    /// Run time (ns) of the update instant `t_k` this command was computed for.
+    /// Run time (ns) of the update instant `t_k` this command was computed for (the sample
+    /// instant of its measurement).
     pub t_k_ns: i64,
     /// Run time (ns) at which the robot must sample and send its next measurement.
     pub t_next_ns: i64,
     /// Run time (ns) from which the robot applies `v`, `w`.
     pub apply_from_ns: i64,
+    /// What the channel did to this transmission.
+    pub link: LinkInfo,
 }
 fixed_message!(Command, TopicId::Command, |m| all_finite(&[m.v, m.w]));
 
@@ -477,12 +527,18 @@ impl PoseSampleWire {
 /// access); the payload is `[PoseSampleWire]` covering one inter-update interval.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("stc.GroundTruthHeader.v1")]
+#[type_name("stc.GroundTruthHeader.v2")]
 pub struct GroundTruthHeader {
     /// Common header.
     pub header: Header,
-    /// Index of the update that starts the interval.
-    pub update_index: u64,
+    /// The interval's number: 0 for the first, +1 per interval. Without an emulated channel
+    /// interval `k` is the one held under command `k`; with one, the robot may hold a command
+    /// over several intervals (until a command applies, until a retransmit timeout).
+    pub interval_index: u64,
+    /// Updates made before the interval began: it is measured in the phase context of update
+    /// `updates_before − 1`, the supervisor's initial context when 0 (a channel that lost the
+    /// first measurement). `interval_index + 1` without an emulated channel.
+    pub updates_before: u64,
     /// Run time (ns) of the interval's start.
     pub interval_start_ns: i64,
     /// Run time (ns) of the interval's end.

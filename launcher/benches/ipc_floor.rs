@@ -578,6 +578,7 @@ mod role {
                 y: 3.0,
                 theta: -1.5,
                 update_index: k,
+                ..Default::default()
             })?;
             let mut answered = false;
             while !answered {
@@ -650,6 +651,7 @@ mod role {
                         t_k_ns: o.header.t_ns,
                         t_next_ns: o.header.t_ns + 1_000_000,
                         apply_from_ns: o.header.t_ns,
+                        ..Default::default()
                     })?;
                     sent += 1;
                 }

@@ -72,10 +72,10 @@ const STOP_GRACE: Duration = Duration::from_millis(500);
 /// Validates everything the user gave before any process starts.
 fn prepare(args: &RunArgs) -> Result<(stc_core::Scenario, PathBuf), CommandError> {
     let (scenario, _spec) = args.scenario.load_spec()?;
-    if scenario.channel.is_some() {
+    if scenario.channel.is_some() && args.clock == ClockMode::Wall {
         return Err(CommandError::Input(
             "the scenario has a [channel] section: the emulated delayed, lossy channel runs in \
-             `stc simulate` only; the five-process system does not emulate it yet"
+             simulated time only (--clock sim, the default); --clock wall does not emulate it"
                 .to_string(),
         ));
     }

@@ -131,6 +131,18 @@ impl ChannelStats {
     pub fn accesses(&self) -> u64 {
         self.uplink_transmissions + self.downlink_transmissions
     }
+
+    /// The sum of two directions' (or two ends') statistics.
+    pub fn merged(self, other: ChannelStats) -> ChannelStats {
+        ChannelStats {
+            uplink_transmissions: self.uplink_transmissions + other.uplink_transmissions,
+            downlink_transmissions: self.downlink_transmissions + other.downlink_transmissions,
+            uplink_lost: self.uplink_lost + other.uplink_lost,
+            downlink_lost: self.downlink_lost + other.downlink_lost,
+            duplicates: self.duplicates + other.duplicates,
+            retransmissions: self.retransmissions + other.retransmissions,
+        }
+    }
 }
 
 /// Collects updates and ground truth during a run and produces the [`RunReport`].

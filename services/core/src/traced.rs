@@ -99,33 +99,26 @@ pub fn simulate_observed<O: StepObserver + ?Sized>(
 /// command says to apply from `t_a` (it arrives before: `d_down ≤ d_down,max`). Without it the
 /// law uses the stale measurement and the command applies on arrival. A lost command also
 /// ends in the robot's timeout and a new measurement.
+///
+/// The two ends of the link are [`RobotEnd`](crate::channel::RobotEnd) (what the plant
+/// service runs) and [`CentreEnd`](crate::channel::CentreEnd) (what the scheduler service
+/// runs); this loop only connects them, with the law and the prediction in between.
 fn simulate_over_channel<O: StepObserver + ?Sized>(
     spec: &RunSpec,
     channel: crate::channel::ChannelConfig,
     observer: &mut O,
 ) -> Result<RunReport, SimulationError> {
-    use crate::channel::Link;
-    use crate::kinematics::arc;
-    use crate::report::ChannelStats;
+    use crate::channel::{CentreEnd, CentreNext, RobotEnd, RobotNext};
     let horizon = spec.trigger.horizon;
-    let timeout = channel.retransmit_timeout();
-    let down_max = channel.downlink.max_delay();
-    let mut uplink = Link::new(channel.uplink, channel.seed, 0);
-    let mut downlink = Link::new(channel.downlink, channel.seed, 1);
-    let mut stats = ChannelStats::default();
+    let mut robot = RobotEnd::new(channel, horizon);
+    let mut centre = CentreEnd::new(channel, horizon);
     let mut plant = Plant::for_spec(spec);
     let mut supervisor = Supervisor::new(spec.controller);
     let mut recorder = RunRecorder::new(&spec.name, spec.trigger.rule.label(), horizon);
     let mut samples: Vec<PoseSample> = Vec::new();
-    let mut held = Velocity::ZERO;
+    // The ground truth is measured in the context of the last update made (the supervisor's
+    // initial one before the first).
     let mut metric_ctx = supervisor.context();
-    // Holds the robot's current command until `until`, recording the ground truth.
-    let mut advance = |plant: &mut Plant, recorder: &mut RunRecorder, observer: &mut O, ctx, u, until| {
-        samples.clear();
-        plant.hold(u, until, spec.metric_step, &mut samples);
-        recorder.record_ground_truth(&spec.plan, ctx, &samples);
-        observer.on_interval(spec, ctx, u, &samples);
-    };
     let mut t_s: Nanos = 0;
     loop {
         if recorder.updates().len() as u64 >= spec.max_updates {
@@ -135,79 +128,50 @@ fn simulate_over_channel<O: StepObserver + ?Sized>(
             });
         }
         let measured = plant.measured();
-        let up = uplink.transmit();
-        stats.uplink_transmissions += 1 + up.duplicated as u64;
-        stats.duplicates += up.duplicated as u64;
-        let retry = (t_s + timeout).min(horizon);
-        if !up.delivered {
-            stats.uplink_lost += 1;
-            advance(&mut plant, &mut recorder, observer, metric_ctx, held, retry);
-            if retry >= horizon {
-                break;
+        let up = robot.send(t_s);
+        let step = match centre.on_measurement(t_s, up.tx.delivered, up.tx.delay, measured, up.held) {
+            CentreNext::Decide { t_decide, state } => {
+                let decision = supervisor.decide(t_decide, state, &spec.plan);
+                let prediction = predict_next(
+                    &spec.trigger,
+                    &spec.controller,
+                    &spec.plan,
+                    decision.context,
+                    t_decide,
+                    state,
+                    decision.u,
+                );
+                let record = UpdateRecord::of(t_s, &decision, &prediction);
+                observer.on_update(spec, measured, &decision, &record);
+                recorder.record_update(record);
+                metric_ctx = decision.context;
+                let arrival = up.arrival().expect("decided on a delivered measurement");
+                let down = centre.send_command(t_s, arrival, t_decide, prediction.next);
+                robot
+                    .on_command(
+                        up.update_index,
+                        down.tx.delivered,
+                        decision.u,
+                        down.apply_from,
+                        down.t_next,
+                    )
+                    .expect("the robot awaits the command of the update it started")
             }
-            stats.retransmissions += 1;
-            t_s = retry;
-            continue;
-        }
-        let arrival = t_s + up.delay;
-        let (t_decide, state) = if channel.compensate_delay {
-            let t_a = arrival + down_max;
-            // No delay, nothing to predict (and the measured pose is used as it is, unwrapped).
-            let predicted = if t_a == t_s {
-                measured
-            } else {
-                arc(measured, held, crate::time::to_seconds(t_a - t_s))
-            };
-            (t_a, predicted)
-        } else {
-            (t_s, measured)
+            CentreNext::Lost { .. } | CentreNext::TooLate => up.step,
         };
-        if t_decide >= horizon {
-            advance(&mut plant, &mut recorder, observer, metric_ctx, held, horizon);
-            break;
+        for &(u, until) in step.holds() {
+            samples.clear();
+            plant.hold(u, until, spec.metric_step, &mut samples);
+            recorder.record_ground_truth(&spec.plan, metric_ctx, &samples);
+            observer.on_interval(spec, metric_ctx, u, &samples);
         }
-        let decision = supervisor.decide(t_decide, state, &spec.plan);
-        let prediction = predict_next(
-            &spec.trigger,
-            &spec.controller,
-            &spec.plan,
-            decision.context,
-            t_decide,
-            state,
-            decision.u,
-        );
-        let record = UpdateRecord::of(t_s, &decision, &prediction);
-        observer.on_update(spec, measured, &decision, &record);
-        recorder.record_update(record);
-        metric_ctx = decision.context;
-        let down = downlink.transmit();
-        stats.downlink_transmissions += 1 + down.duplicated as u64;
-        stats.duplicates += down.duplicated as u64;
-        if !down.delivered {
-            stats.downlink_lost += 1;
-            advance(&mut plant, &mut recorder, observer, metric_ctx, held, retry);
-            if retry >= horizon {
-                break;
-            }
-            stats.retransmissions += 1;
-            t_s = retry;
-            continue;
+        match step.next {
+            RobotNext::Send(t) => t_s = t,
+            RobotNext::End => break,
+            RobotNext::AwaitCommand => unreachable!("a delivered measurement is decided at once"),
         }
-        let t_apply = if channel.compensate_delay {
-            t_decide
-        } else {
-            (arrival + down.delay).min(horizon)
-        };
-        advance(&mut plant, &mut recorder, observer, metric_ctx, held, t_apply);
-        held = decision.u;
-        let t_next = prediction.next.max(t_apply);
-        advance(&mut plant, &mut recorder, observer, metric_ctx, held, t_next);
-        if t_next >= horizon {
-            break;
-        }
-        t_s = t_next;
     }
-    recorder.set_channel_stats(stats);
+    recorder.set_channel_stats(robot.stats().merged(centre.stats()));
     Ok(recorder.finish())
 }
 

@@ -14,13 +14,17 @@ pub mod replay;
 pub mod service;
 
 use airtime::Airtime80211g;
-use ipc_types::convert::ControlOutputError;
+use ipc_types::convert::{ControlOutputError, LinkError, LinkEvent, LinkReceiver};
 use ipc_types::messages::{
     Command, ControlOutput, GroundTruthHeader, Measurement, PoseSampleWire, PredictionMsg,
 };
 use serde::{Deserialize, Serialize};
+use stc_core::channel::ChannelConfig;
 use stc_core::plant::PoseSample;
-use stc_core::{Nanos, Plan, Pose, RunRecorder, RunReport, TriggerReason, UpdateRecord};
+use stc_core::report::ChannelStats;
+use stc_core::{
+    Nanos, PhaseContext, Plan, Pose, RunRecorder, RunReport, RunSpec, TriggerReason, UpdateRecord,
+};
 use std::collections::BTreeMap;
 
 /// Accesses seen on one direction of the wireless link.
@@ -189,6 +193,23 @@ pub enum MonitorRejected {
     /// Ground truth after the final interval.
     #[error("ground truth for update {0} after the final interval")]
     AfterFinal(u64),
+    /// An impossible transmission on the emulated channel (sequence, flags, instants), or
+    /// channel information on a run without one.
+    #[error("{topic} transmission refused: {error}")]
+    Link {
+        /// Which message.
+        topic: &'static str,
+        /// What is wrong.
+        error: LinkError,
+    },
+}
+
+/// What the monitor checks and counts of an emulated channel.
+#[derive(Debug, Clone)]
+struct ChannelMonitor {
+    uplink: LinkReceiver,
+    downlink: LinkReceiver,
+    stats: ChannelStats,
 }
 
 /// The monitor's state during a run.
@@ -206,7 +227,13 @@ pub struct MonitorLogic {
     plan: Option<Plan>,
     controls: BTreeMap<u64, ControlOutput>,
     predictions: BTreeMap<u64, PredictionMsg>,
-    ground_truth: BTreeMap<u64, Vec<PoseSample>>,
+    /// Per interval: the updates made before it and its samples.
+    ground_truth: BTreeMap<u64, (u64, Vec<PoseSample>)>,
+    /// The phase context of the ground truth before the first update.
+    initial_context: PhaseContext,
+    channel: Option<ChannelMonitor>,
+    /// `updates_before` of the last interval accepted.
+    last_updates_before: u64,
     next_update: u64,
     next_interval: u64,
     uplink: LinkCounter,
@@ -245,6 +272,12 @@ impl MonitorLogic {
             controls: BTreeMap::new(),
             predictions: BTreeMap::new(),
             ground_truth: BTreeMap::new(),
+            initial_context: PhaseContext {
+                phase: stc_core::Phase::Approaching,
+                reference_epoch: 0,
+            },
+            channel: None,
+            last_updates_before: 0,
             next_update: 0,
             next_interval: 0,
             uplink: LinkCounter::default(),
@@ -259,6 +292,56 @@ impl MonitorLogic {
             controls_seen: Expect::default(),
             predictions_seen: Expect::default(),
             intervals_seen: Expect::default(),
+        }
+    }
+
+    /// A monitor for a compiled scenario: its name, rule and horizon, the supervisor's
+    /// initial phase context, and its emulated channel if any.
+    pub fn for_spec(spec: &RunSpec) -> Self {
+        let mut m = Self::new(&spec.name, &spec.trigger.rule.label(), spec.trigger.horizon);
+        m.initial_context = stc_core::Supervisor::new(spec.controller).context();
+        if let Some(cfg) = spec.channel {
+            m = m.with_channel(cfg);
+        }
+        m
+    }
+
+    /// Checks and counts the transmissions of the emulated channel `cfg`; the report then
+    /// carries the channel statistics.
+    pub fn with_channel(mut self, cfg: ChannelConfig) -> Self {
+        self.channel = Some(ChannelMonitor {
+            uplink: LinkReceiver::new(cfg.uplink.max_delay()),
+            downlink: LinkReceiver::new(cfg.downlink.max_delay()),
+            stats: ChannelStats::default(),
+        });
+        self
+    }
+
+    /// The channel statistics so far (emulated-channel runs).
+    pub fn channel_stats(&self) -> Option<ChannelStats> {
+        self.channel.as_ref().map(|c| c.stats)
+    }
+
+    /// Checks a transmission's channel information: the event on an emulated channel, `None`
+    /// without one (where any channel information is refused).
+    fn check_link(
+        &self,
+        topic: &'static str,
+        link: &ipc_types::messages::LinkInfo,
+        uplink: bool,
+    ) -> Result<Option<LinkEvent>, MonitorRejected> {
+        match &self.channel {
+            Some(c) => {
+                let r = if uplink { &c.uplink } else { &c.downlink };
+                r.check(link)
+                    .map(Some)
+                    .map_err(|error| MonitorRejected::Link { topic, error })
+            }
+            None if *link != ipc_types::messages::LinkInfo::default() => Err(MonitorRejected::Link {
+                topic,
+                error: LinkError::NotOnChannel,
+            }),
+            None => Ok(None),
         }
     }
 
@@ -327,12 +410,35 @@ impl MonitorLogic {
     pub fn try_on_measurement(&mut self, m: &Measurement) -> Result<(), MonitorRejected> {
         self.uplink
             .observe(m.header.seq, std::mem::size_of::<Measurement>(), &self.airtime);
+        if let Some(c) = &mut self.channel {
+            c.stats.uplink_transmissions += 1;
+        }
+        let r = self.check_link("measurement", &m.link, true);
+        let event = match r {
+            Ok(e) => e,
+            Err(e) => return self.count(Err(e)),
+        };
+        if event == Some(LinkEvent::Duplicate) {
+            let c = self.channel.as_mut().expect("a channel run");
+            c.uplink.commit(&m.link, LinkEvent::Duplicate);
+            c.stats.duplicates += 1;
+            return Ok(());
+        }
         let r = self.check_measurement(m);
         self.count(r)?;
+        if let (Some(c), Some(e)) = (&mut self.channel, event) {
+            c.uplink.commit(&m.link, e);
+            c.stats.uplink_lost += (e == LinkEvent::Lost) as u64;
+            c.stats.retransmissions += (m.link.attempt > 0) as u64;
+        }
         self.measurements_seen = Expect {
             index: m.update_index + 1,
             earliest: m.sample_time_ns,
         };
+        if m.link.delivered == 0 && self.channel.is_some() {
+            // A lost measurement has no sample instant at the centre (lateness).
+            return Ok(());
+        }
         self.sample_times.insert(m.update_index, m.sample_time_ns);
         Ok(())
     }
@@ -342,13 +448,38 @@ impl MonitorLogic {
             return Err(MonitorRejected::NotFinite("measurement"));
         }
         let e = self.measurements_seen;
-        Self::expect_index("measurement", e, m.update_index)?;
-        // Strictly after the previous sample: two updates never share an instant.
-        let earliest = if m.update_index == 0 {
-            0
+        if self.channel.is_some() {
+            // Over an emulated channel a resend repeats the update index of a lost
+            // measurement, or takes the next one after a lost command.
+            let first = m.update_index == 0 && e.index == 0;
+            let repeat = m.link.attempt > 0 && m.update_index + 1 == e.index;
+            if !(first || repeat || m.update_index == e.index) {
+                return Err(MonitorRejected::UnexpectedUpdate {
+                    topic: "measurement",
+                    expected: e.index,
+                    got: m.update_index,
+                });
+            }
+            if m.link.send_ns != m.sample_time_ns {
+                return Err(MonitorRejected::BadTimes {
+                    topic: "measurement",
+                    index: m.update_index,
+                    detail: format!(
+                        "sent at {} ns, sampled at {} ns",
+                        m.link.send_ns, m.sample_time_ns
+                    ),
+                });
+            }
         } else {
-            e.earliest.saturating_add(1)
+            Self::expect_index("measurement", e, m.update_index)?;
+        }
+        // Strictly after the previous sample: two updates (or transmissions) never share an
+        // instant.
+        let first = match &self.channel {
+            Some(c) => c.uplink.last().is_none(),
+            None => m.update_index == 0,
         };
+        let earliest = if first { 0 } else { e.earliest.saturating_add(1) };
         self.check_times("measurement", m.update_index, earliest, m.sample_time_ns, None)
     }
 
@@ -366,13 +497,33 @@ impl MonitorLogic {
     pub fn try_on_command(&mut self, c: &Command) -> Result<(), MonitorRejected> {
         self.downlink
             .observe(c.header.seq, std::mem::size_of::<Command>(), &self.airtime);
+        if let Some(ch) = &mut self.channel {
+            ch.stats.downlink_transmissions += 1;
+        }
+        let r = self.check_link("command", &c.link, false);
+        let event = match r {
+            Ok(e) => e,
+            Err(e) => return self.count(Err(e)),
+        };
+        if event == Some(LinkEvent::Duplicate) {
+            let ch = self.channel.as_mut().expect("a channel run");
+            ch.downlink.commit(&c.link, LinkEvent::Duplicate);
+            ch.stats.duplicates += 1;
+            return Ok(());
+        }
         let r = self.check_command(c);
         self.count(r)?;
+        if let (Some(ch), Some(e)) = (&mut self.channel, event) {
+            ch.downlink.commit(&c.link, e);
+            ch.stats.downlink_lost += (e == LinkEvent::Lost) as u64;
+        }
         self.commands_seen = Expect {
             index: c.update_index + 1,
-            earliest: c.t_next_ns,
+            earliest: self.next_earliest(c.t_k_ns, c.t_next_ns),
         };
-        self.scheduled.insert(c.update_index + 1, c.t_next_ns);
+        if event != Some(LinkEvent::Lost) {
+            self.scheduled.insert(c.update_index + 1, c.t_next_ns);
+        }
         Ok(())
     }
 
@@ -382,7 +533,31 @@ impl MonitorLogic {
         }
         let e = self.commands_seen;
         Self::expect_index("command", e, c.update_index)?;
-        self.check_times("command", c.update_index, e.earliest, c.t_k_ns, Some(c.t_next_ns))
+        self.check_times("command", c.update_index, e.earliest, c.t_k_ns, Some(c.t_next_ns))?;
+        // Over an emulated channel a command applies from a stated instant within its update.
+        let apply_ok = match self.channel {
+            Some(_) => c.t_k_ns <= c.apply_from_ns && c.apply_from_ns <= c.t_next_ns,
+            None => true,
+        };
+        if !apply_ok {
+            return Err(MonitorRejected::BadTimes {
+                topic: "command",
+                index: c.update_index,
+                detail: format!("applies from {} ns", c.apply_from_ns),
+            });
+        }
+        Ok(())
+    }
+
+    /// The earliest `t_k` of the next update after one at `t_k` predicting `t_next`: the
+    /// predicted instant; over an emulated channel, where a loss makes the robot resend after
+    /// its timeout, possibly before it, only strictly later than `t_k`.
+    fn next_earliest(&self, t_k: Nanos, t_next: Nanos) -> Nanos {
+        if self.channel.is_some() {
+            t_k.saturating_add(1)
+        } else {
+            t_next
+        }
     }
 
     /// A controller output; recorded only if valid ([`try_on_control`]).
@@ -436,7 +611,7 @@ impl MonitorLogic {
         self.count(r)?;
         self.predictions_seen = Expect {
             index: p.update_index + 1,
-            earliest: p.t_next_ns,
+            earliest: self.next_earliest(p.t_k_ns, p.t_next_ns),
         };
         self.predictions.insert(p.update_index, *p);
         self.flush();
@@ -481,11 +656,14 @@ impl MonitorLogic {
         let r = self.check_ground_truth(h, samples);
         self.count(r)?;
         self.intervals_seen = Expect {
-            index: h.update_index + 1,
+            index: h.interval_index + 1,
             earliest: h.interval_end_ns,
         };
-        self.ground_truth
-            .insert(h.update_index, samples.iter().map(PoseSample::from).collect());
+        self.last_updates_before = h.updates_before;
+        self.ground_truth.insert(
+            h.interval_index,
+            (h.updates_before, samples.iter().map(PoseSample::from).collect()),
+        );
         self.final_interval_seen |= h.final_interval();
         self.flush();
         Ok(())
@@ -501,17 +679,29 @@ impl MonitorLogic {
             return Err(MonitorRejected::NotFinite(TOPIC));
         }
         if self.final_interval_seen {
-            return Err(MonitorRejected::AfterFinal(h.update_index));
+            return Err(MonitorRejected::AfterFinal(h.interval_index));
         }
         let e = self.intervals_seen;
-        Self::expect_index(TOPIC, e, h.update_index)?;
+        Self::expect_index(TOPIC, e, h.interval_index)?;
         let bad = |detail: String| {
             Err(MonitorRejected::BadTimes {
                 topic: TOPIC,
-                index: h.update_index,
+                index: h.interval_index,
                 detail,
             })
         };
+        // The context an interval is measured in: never an earlier update's than the last
+        // interval's; without an emulated channel, exactly the interval's own update.
+        let context_ok = match self.channel {
+            Some(_) => h.updates_before >= self.last_updates_before,
+            None => h.updates_before == h.interval_index + 1,
+        };
+        if !context_ok {
+            return bad(format!(
+                "measured after {} updates, after {} for the previous interval",
+                h.updates_before, self.last_updates_before
+            ));
+        }
         if h.is_final > 1 {
             return bad(format!("is_final = {}", h.is_final));
         }
@@ -592,12 +782,18 @@ impl MonitorLogic {
         let Some(plan) = &self.plan else { return };
         // An interval's ground truth is recorded after its update, whose control it keeps
         // until then (messages of different topics may arrive in any order).
-        while self.next_interval < self.next_update {
-            let Some(samples) = self.ground_truth.get(&self.next_interval) else {
+        // Each interval is measured in the context of the last update made before it.
+        while let Some((before, samples)) = self.ground_truth.get(&self.next_interval) {
+            let before = *before;
+            if before > self.next_update {
                 break;
-            };
-            let Some(ctx) = self.controls.get(&self.next_interval).and_then(|o| o.context()) else {
-                break;
+            }
+            let ctx = match before.checked_sub(1) {
+                None => self.initial_context,
+                Some(k) => match self.controls.get(&k).and_then(|o| o.context()) {
+                    Some(ctx) => ctx,
+                    None => break,
+                },
             };
             self.recorder.record_ground_truth(plan, ctx, samples);
             self.poses.extend(
@@ -606,7 +802,10 @@ impl MonitorLogic {
                     .map(|s| (s.t, s.pose, ctx.reference(plan, s.t).pose)),
             );
             self.ground_truth.remove(&self.next_interval);
-            self.controls.remove(&self.next_interval);
+            // Outputs of updates before this context are needed no more.
+            if let Some(k) = before.checked_sub(1) {
+                self.controls = self.controls.split_off(&k);
+            }
             self.next_interval += 1;
         }
     }
@@ -636,8 +835,10 @@ impl MonitorLogic {
             .saturating_add(missing(&self.downlink, publishers.downlink));
         let horizon_s = stc_core::time::to_seconds(self.horizon);
         let accesses = self.uplink.publishes + self.downlink.publishes;
+        let mut report = self.recorder.finish();
+        report.channel = self.channel_stats();
         SystemSummary {
-            report: self.recorder.finish(),
+            report,
             clock: clock.to_string(),
             channel: ChannelAccounting {
                 uplink_publishes: self.uplink.publishes,
@@ -728,7 +929,8 @@ mod tests {
         };
         let truth = |index, start, end, is_final| GroundTruthHeader {
             header: Header::at(start),
-            update_index: index,
+            interval_index: index,
+            updates_before: index + 1,
             interval_start_ns: start,
             interval_end_ns: end,
             is_final,

@@ -2,13 +2,35 @@
 //! into messages and replays them through the same [`MonitorLogic`](crate::MonitorLogic).
 
 use ipc_types::messages::{
-    Command, ControlOutput, Header, Measurement, PlanHeader, PlanSegmentWire, PredictionMsg,
+    Command, ControlOutput, Header, LinkInfo, Measurement, PlanHeader, PlanSegmentWire, PredictionMsg,
 };
 use stc_core::{Phase, TriggerReason};
 use stc_trace::{
-    CommandRecord, ControllerRecord, MeasurementRecord, PlanRecord, PoseRecord, PredictionRecord,
+    CommandRecord, ControllerRecord, LinkRecord, MeasurementRecord, PlanRecord, PoseRecord, PredictionRecord,
     SegmentRecord,
 };
+
+fn link_record(l: &LinkInfo) -> LinkRecord {
+    LinkRecord {
+        link_seq: l.link_seq,
+        send_ns: l.send_ns,
+        arrival_ns: l.arrival_ns,
+        attempt: l.attempt,
+        delivered: l.delivered,
+        duplicate: l.duplicate,
+    }
+}
+
+fn link_info(r: &LinkRecord) -> LinkInfo {
+    LinkInfo {
+        link_seq: r.link_seq,
+        send_ns: r.send_ns,
+        arrival_ns: r.arrival_ns,
+        attempt: r.attempt,
+        delivered: r.delivered,
+        duplicate: r.duplicate,
+    }
+}
 
 /// Bytes of a measurement on the wireless link (its payload).
 pub const MEASUREMENT_BYTES: u32 = std::mem::size_of::<Measurement>() as u32;
@@ -26,6 +48,9 @@ pub fn measurement_record(m: &Measurement) -> MeasurementRecord {
         y: m.y,
         theta: m.theta,
         bytes: MEASUREMENT_BYTES,
+        held_v: m.held_v,
+        held_w: m.held_w,
+        link: link_record(&m.link),
     }
 }
 
@@ -41,6 +66,9 @@ pub fn measurement_message(r: &MeasurementRecord) -> Measurement {
         y: r.y,
         theta: r.theta,
         update_index: r.update_index,
+        held_v: r.held_v,
+        held_w: r.held_w,
+        link: link_info(&r.link),
     }
 }
 
@@ -56,6 +84,7 @@ pub fn command_record(c: &Command) -> CommandRecord {
         t_next_ns: c.t_next_ns,
         apply_from_ns: c.apply_from_ns,
         bytes: COMMAND_BYTES,
+        link: link_record(&c.link),
     }
 }
 
@@ -72,6 +101,7 @@ pub fn command_message(r: &CommandRecord) -> Command {
         t_k_ns: r.t_k_ns,
         t_next_ns: r.t_next_ns,
         apply_from_ns: r.apply_from_ns,
+        link: link_info(&r.link),
     }
 }
 

@@ -22,7 +22,11 @@ pub fn summary_of(trace: &Trace) -> Result<SystemSummary> {
     let Some(run) = &trace.run else {
         bail!("the trace has no /run record")
     };
-    let mut logic = MonitorLogic::new(&run.scenario, &run.trigger, run.horizon_ns);
+    // The scenario the run ran (its emulated channel, the supervisor's initial context).
+    let spec = stc_core::Scenario::from_toml(&run.scenario_toml)
+        .and_then(|s| s.compile())
+        .context("the scenario in the trace's /run record")?;
+    let mut logic = MonitorLogic::for_spec(&spec);
     for p in &trace.plans {
         let (h, segs) = plan_message(p);
         logic.on_plan(plan_from_wire(&h, &segs).context("plan in the trace")?);
@@ -44,21 +48,27 @@ pub fn summary_of(trace: &Trace) -> Result<SystemSummary> {
         }
     }
     // Ground truth is grouped into the intervals between consecutive update instants (the
-    // actual sample instants, which on the wall clock may be later than scheduled).
+    // actual sample instants, which on the wall clock may be later than scheduled), each
+    // measured in its update's context; over an emulated channel that lost the first
+    // measurements, the samples before the first update form an interval of their own, in
+    // the supervisor's initial context.
     let mut samples = trace.ground_truth.iter().peekable();
+    let mut starts: Vec<(i64, u64)> = Vec::with_capacity(trace.predictions.len() + 1);
+    if !matches!(trace.predictions.first(), Some(p) if p.t_k_ns <= 0) {
+        starts.push((0, 0));
+    }
     for (i, p) in trace.predictions.iter().enumerate() {
         let Some(msg) = prediction_message(p) else {
             bail!("prediction record with unknown reason {:?}", p.reason)
         };
         logic.on_prediction(&msg);
-        let end = trace
-            .predictions
-            .get(i + 1)
-            .map(|n| n.t_k_ns)
-            .unwrap_or(run.horizon_ns);
+        starts.push((p.t_k_ns, i as u64 + 1));
+    }
+    for (j, &(start, updates_before)) in starts.iter().enumerate() {
+        let end = starts.get(j + 1).map(|n| n.0).unwrap_or(run.horizon_ns);
         let mut interval = Vec::new();
         while let Some(s) = samples.next_if(|s| s.t_ns < end) {
-            if s.t_ns >= p.t_k_ns {
+            if s.t_ns >= start {
                 interval.push(PoseSampleWire {
                     t_ns: s.t_ns,
                     x: s.x,
@@ -68,11 +78,12 @@ pub fn summary_of(trace: &Trace) -> Result<SystemSummary> {
             }
         }
         let header = GroundTruthHeader {
-            header: Header::at(p.t_k_ns),
-            update_index: p.update_index,
-            interval_start_ns: p.t_k_ns,
+            header: Header::at(start),
+            interval_index: j as u64,
+            updates_before,
+            interval_start_ns: start,
             interval_end_ns: end,
-            is_final: (i + 1 == trace.predictions.len()) as u8,
+            is_final: (j + 1 == starts.len()) as u8,
         };
         logic.on_ground_truth(&header, &interval);
     }

@@ -110,7 +110,7 @@ pub fn run(args: ServiceArgs) -> Result<()> {
             tracing::debug!("monitor: cannot lower its priority: {e}");
         }
     }
-    let mut logic = MonitorLogic::new(&spec.name, &trigger, spec.trigger.horizon);
+    let mut logic = MonitorLogic::for_spec(spec);
     let horizon_s = stc_core::time::to_seconds(spec.trigger.horizon);
     let clock = ctx.args.clock.name();
     ctx.connect(&[

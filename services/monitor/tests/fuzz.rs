@@ -61,6 +61,7 @@ fn valid_run(spec: RunSpec) -> Run {
             y: u.measured.y,
             theta: u.measured.theta,
             update_index: k,
+            ..Default::default()
         }));
         topics[2].push(Msg::Command(Command {
             header: header(r.t),
@@ -70,6 +71,7 @@ fn valid_run(spec: RunSpec) -> Run {
             t_k_ns: r.t,
             t_next_ns: r.next,
             apply_from_ns: r.t,
+            ..Default::default()
         }));
         topics[3].push(Msg::Control(ControlOutput {
             header: header(r.t),
@@ -104,7 +106,8 @@ fn valid_run(spec: RunSpec) -> Run {
         topics[5].push(Msg::Truth(
             GroundTruthHeader {
                 header: header(r.t),
-                update_index: k,
+                interval_index: k,
+                updates_before: k + 1,
                 interval_start_ns: r.t,
                 interval_end_ns: r.next,
                 is_final: (r.next >= horizon) as u8,
@@ -301,7 +304,7 @@ impl Mutation {
                 self.set(3, &mut p.update_index, self.index);
             }
             Msg::Truth(h, s) => {
-                self.set(0, &mut h.update_index, self.index);
+                self.set(0, &mut h.interval_index, self.index);
                 self.set(1, &mut h.interval_start_ns, t0);
                 self.set(2, &mut h.interval_end_ns, t1);
                 self.set(3, &mut h.is_final, c0);
@@ -422,7 +425,7 @@ impl Corruption {
                     }),
                     n => s[self.n as usize % n].y = self.bad,
                 },
-                1 => h.update_index = other_index,
+                1 => h.interval_index = other_index,
                 2 => h.is_final = 2 + (self.n % 254) as u8,
                 3 => {
                     h.is_final = 1;

@@ -9,6 +9,7 @@ use ipc_types::messages::{Command, GroundTruthHeader, Header, Measurement, PoseS
 use stc_core::plant::{Plant, PoseSample};
 use stc_core::{Nanos, RunSpec, Velocity};
 
+pub mod channel;
 pub mod service;
 pub mod wall;
 
@@ -41,6 +42,12 @@ pub enum CommandRejected {
     /// A command after the end of the run.
     #[error("command after the end of the run")]
     RunOver,
+    /// An impossible transmission on the emulated channel (sequence, flags, instants).
+    #[error("command transmission refused: {0}")]
+    Link(ipc_types::convert::LinkError),
+    /// A command while the robot awaits none (its measurement was lost or came too late).
+    #[error("command {0} while no command is awaited")]
+    NotAwaited(u64),
 }
 
 /// What the robot measures now, as the measurement of update `index`.
@@ -53,6 +60,7 @@ pub(crate) fn measurement_now(plant: &Plant, index: u64) -> Measurement {
         y: pose.y,
         theta: pose.theta,
         update_index: index,
+        ..Default::default()
     }
 }
 
@@ -138,7 +146,8 @@ impl PlantLogic {
         let is_final = cmd.t_next_ns >= self.horizon;
         let ground_truth = GroundTruthHeader {
             header: Header::at(now),
-            update_index: cmd.update_index,
+            interval_index: cmd.update_index,
+            updates_before: cmd.update_index + 1,
             interval_start_ns: now,
             interval_end_ns: cmd.t_next_ns,
             is_final: is_final as u8,
@@ -172,6 +181,7 @@ mod tests {
             t_k_ns: t_k,
             t_next_ns: t_next,
             apply_from_ns: t_k,
+            ..Default::default()
         }
     }
 

@@ -1,5 +1,6 @@
 //! The plant as an iceoryx2 process.
 
+use crate::channel::{ChannelPlantLogic, ChannelStep, PlantOutput};
 use crate::wall::WallPlantLogic;
 use crate::{PlantLogic, PlantStep};
 use anyhow::Result;
@@ -75,7 +76,12 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     ctx.connect(&[&commands, &ctx.control])?;
     ctx.announce(ServiceState::Ready)?;
     let mut times = PublishTimes::from_env(ctx.args.out.as_ref());
-    if ctx.args.clock == ClockMode::Wall {
+    if let Some(channel) = ctx.spec.channel {
+        if ctx.args.clock == ClockMode::Wall {
+            anyhow::bail!("the emulated channel ([channel]) runs in simulated time only (--clock sim)");
+        }
+        run_channel(ctx, reactor, commands, uplink, ground_truth, channel, &mut times)?;
+    } else if ctx.args.clock == ClockMode::Wall {
         run_wall(ctx, reactor, commands, uplink, ground_truth, &mut times)?;
     } else {
         run_sim(ctx, reactor, commands, uplink, ground_truth, &mut times)?;
@@ -127,6 +133,63 @@ fn run_sim(
     }
     if rejected > 0 {
         tracing::warn!("plant: {rejected} commands rejected");
+    }
+    Ok(())
+}
+
+/// The simulated-clock loop over an emulated channel: every measurement transmission is
+/// published (lost ones and duplicate copies marked), and the plant waits only for the
+/// command of a measurement that got through.
+fn run_channel(
+    mut ctx: ServiceContext,
+    mut reactor: Reactor,
+    mut commands: TopicSubscriber<Command>,
+    mut uplink: TopicPublisher<Measurement>,
+    mut ground_truth: SlicePublisher<GroundTruthHeader, PoseSampleWire>,
+    channel: stc_core::channel::ChannelConfig,
+    times: &mut Option<PublishTimes>,
+) -> Result<()> {
+    let mut logic = ChannelPlantLogic::new(&ctx.spec, channel);
+    let mut started = false;
+    let mut inbox = Vec::new();
+    let mut publish = |ctx: &mut ServiceContext, step: ChannelStep| -> Result<()> {
+        for o in step.outputs {
+            match o {
+                PlantOutput::Measurement(m) => publish_measurement(&mut uplink, times, m)?,
+                PlantOutput::GroundTruth(h, samples) => {
+                    ground_truth.publish(h, &samples)?;
+                }
+            }
+        }
+        if step.done {
+            ctx.announce(ServiceState::Done)?;
+        }
+        Ok(())
+    };
+    loop {
+        if reactor.wait(None)?.is_terminate() {
+            break;
+        }
+        let control = ctx.run_commands()?;
+        if control.contains(&RunCommand::Stop) {
+            break;
+        }
+        if !started && control.contains(&RunCommand::Start) {
+            started = true;
+            let step = logic.start();
+            publish(&mut ctx, step)?;
+        }
+        inbox.clear();
+        commands.drain(|c| inbox.push(*c))?;
+        for cmd in &inbox {
+            match logic.on_command(cmd) {
+                Ok(step) => publish(&mut ctx, step)?,
+                Err(e) => {
+                    ctx.events[StatusEvent::Rejected.index()] += 1;
+                    tracing::warn!("plant: rejected command: {e}");
+                }
+            }
+        }
     }
     Ok(())
 }

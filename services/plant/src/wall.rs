@@ -151,7 +151,8 @@ impl WallPlantLogic {
         self.advance(if is_final { self.horizon } else { now });
         let ground_truth = GroundTruthHeader {
             header: Header::at(self.interval_start),
-            update_index: self.interval_update,
+            interval_index: self.interval_update,
+            updates_before: self.interval_update + 1,
             interval_start_ns: self.interval_start,
             interval_end_ns: self.plant.time(),
             is_final: is_final as u8,
@@ -188,6 +189,7 @@ mod tests {
             t_k_ns: t_k,
             t_next_ns: t_next,
             apply_from_ns: t_k,
+            ..Default::default()
         }
     }
 

@@ -36,6 +36,7 @@ fn command(k: u64, t_k: Nanos, t_next: Nanos, v: f64, w: f64) -> Command {
         t_k_ns: t_k,
         t_next_ns: t_next,
         apply_from_ns: t_k,
+        ..Default::default()
     }
 }
 

@@ -159,7 +159,8 @@ fn slice_of_100k_samples_round_trips_intact() {
             let samples: Vec<PoseSampleWire> = (0..*len).map(pose).collect();
             let header = GroundTruthHeader {
                 header: Header::at(k as i64),
-                update_index: k as u64,
+                interval_index: k as u64,
+                updates_before: k as u64 + 1,
                 interval_start_ns: 0,
                 interval_end_ns: samples.last().unwrap().t_ns,
                 is_final: (k + 1 == LENS.len()) as u8,
@@ -182,7 +183,7 @@ fn slice_of_100k_samples_round_trips_intact() {
                 Wake::Ready(_) => {
                     gt.drain(|h, samples| {
                         assert_eq!(h.header.seq, k as u64 + 1);
-                        assert_eq!(h.update_index, k as u64);
+                        assert_eq!(h.interval_index, k as u64);
                         assert_eq!(samples.len(), LENS[k]);
                         assert_eq!(h.is_final, (k + 1 == LENS.len()) as u8);
                         for (i, s) in samples.iter().enumerate() {

@@ -5,9 +5,10 @@
 //! `{v, w, t_k, t_{k+1}}` to the robot (downlink). [`SchedulerLogic`] is the pure step
 //! function; [`service`] wraps it in iceoryx2.
 
-use ipc_types::convert::ControlOutputError;
-use ipc_types::messages::{Command, ControlOutput, Header, Measurement, PredictionMsg, Wake};
-use stc_core::{predict_next, Nanos, PhaseContext, Plan, RunSpec};
+use ipc_types::convert::{ControlOutputError, LinkError, LinkEvent, LinkReceiver};
+use ipc_types::messages::{Command, ControlOutput, Header, LinkInfo, Measurement, PredictionMsg, Wake};
+use stc_core::channel::{CentreEnd, CentreNext};
+use stc_core::{predict_next, Nanos, PhaseContext, Plan, Pose, RunSpec};
 
 pub mod service;
 
@@ -65,6 +66,9 @@ pub enum SchedulerRejected {
     /// A measurement after the command that ended the run.
     #[error("measurement {0} after the end of the run")]
     RunOver(u64),
+    /// An impossible transmission on the emulated channel (sequence, flags, instants).
+    #[error("measurement transmission refused: {0}")]
+    Link(LinkError),
     /// A plan whose version is not newer than the one in use.
     #[error("plan version {got} is not newer than version {current} in use")]
     StalePlan {
@@ -73,6 +77,25 @@ pub enum SchedulerRejected {
         /// The version received.
         got: u64,
     },
+}
+
+/// The remote centre's end of an emulated channel (`[channel]` scenarios).
+#[derive(Debug, Clone)]
+struct ChannelSide {
+    centre: CentreEnd,
+    uplink: LinkReceiver,
+    /// The second copy of the last command, when the channel duplicated it.
+    duplicate: Option<Command>,
+}
+
+/// A measurement being served: what the law is computed for.
+#[derive(Debug, Clone, Copy)]
+struct Served {
+    m: Measurement,
+    /// The instant and state the law is computed for: the sample's without a channel, the
+    /// delay-compensated ones with one.
+    t_decide: Nanos,
+    state: Pose,
 }
 
 /// The scheduler's state: the plan, and the update in progress.
@@ -85,9 +108,10 @@ pub struct SchedulerLogic {
     spec: RunSpec,
     plan: Option<(u64, Plan)>,
     /// A measurement that arrived before the plan, served once the plan is known.
-    waiting: Option<Measurement>,
+    waiting: Option<Served>,
     /// The measurement whose control is awaited.
-    serving: Option<Measurement>,
+    serving: Option<Served>,
+    channel: Option<ChannelSide>,
     next_measurement: u64,
     /// The `t_next` of the last command sent: the earliest instant of the next measurement.
     earliest_sample: Nanos,
@@ -99,11 +123,17 @@ pub struct SchedulerLogic {
 impl SchedulerLogic {
     /// A scheduler for a scenario.
     pub fn new(spec: RunSpec) -> Self {
+        let channel = spec.channel.map(|cfg| ChannelSide {
+            centre: CentreEnd::new(cfg, spec.trigger.horizon),
+            uplink: LinkReceiver::new(cfg.uplink.max_delay()),
+            duplicate: None,
+        });
         Self {
             spec,
             plan: None,
             waiting: None,
             serving: None,
+            channel,
             next_measurement: 0,
             earliest_sample: 0,
             over: false,
@@ -157,14 +187,84 @@ impl SchedulerLogic {
     /// while another update is being served, one sampled before the last command's `t_next`
     /// or after the horizon, and any measurement after the command that ended the run.
     pub fn on_measurement(&mut self, m: &Measurement) -> Result<Option<Wake>, SchedulerRejected> {
+        if self.channel.is_some() {
+            let r = self.channel_measurement(m);
+            return self.count(r);
+        }
         let r = self.check_measurement(m);
         self.count(r)?;
         self.next_measurement += 1;
+        let served = Served {
+            m: *m,
+            t_decide: m.sample_time_ns,
+            state: m.pose(),
+        };
         if self.plan.is_none() {
-            self.waiting = Some(*m);
+            self.waiting = Some(served);
             return Ok(None);
         }
-        Ok(Some(self.serve(*m)))
+        Ok(Some(self.serve(served)))
+    }
+
+    /// A measurement transmission over the emulated channel: the second copy of a duplicate
+    /// is discarded, a lost one only tells when the robot sends again (or that it will not),
+    /// a delivered one is served at its decision instant unless it is too late for any
+    /// command to apply before the horizon.
+    fn channel_measurement(&mut self, m: &Measurement) -> Result<Option<Wake>, SchedulerRejected> {
+        let event = {
+            let ch = self.channel.as_ref().expect("a channel run");
+            ch.uplink.check(&m.link).map_err(SchedulerRejected::Link)?
+        };
+        if event != LinkEvent::Duplicate {
+            self.check_measurement(m)?;
+            if m.link.send_ns != m.sample_time_ns {
+                return Err(SchedulerRejected::BadSampleTime {
+                    index: m.update_index,
+                    got: m.sample_time_ns,
+                    earliest: m.link.send_ns,
+                    horizon: self.spec.trigger.horizon,
+                });
+            }
+        }
+        let horizon = self.spec.trigger.horizon;
+        let ch = self.channel.as_mut().expect("a channel run");
+        ch.uplink.commit(&m.link, event);
+        let delay = m.link.arrival_ns.saturating_sub(m.link.send_ns);
+        let next = match event {
+            LinkEvent::Duplicate => return Ok(None),
+            LinkEvent::Lost => ch
+                .centre
+                .on_measurement(m.sample_time_ns, false, 0, m.pose(), m.held()),
+            LinkEvent::Delivered => {
+                ch.centre
+                    .on_measurement(m.sample_time_ns, true, delay, m.pose(), m.held())
+            }
+        };
+        let cfg = self.spec.channel.expect("a channel run");
+        match next {
+            CentreNext::Lost { run_over } => {
+                self.earliest_sample = cfg.retry_at(m.sample_time_ns, horizon);
+                self.over = run_over;
+                Ok(None)
+            }
+            CentreNext::TooLate => {
+                self.over = true;
+                Ok(None)
+            }
+            CentreNext::Decide { t_decide, state } => {
+                self.next_measurement += 1;
+                let served = Served {
+                    m: *m,
+                    t_decide,
+                    state,
+                };
+                if self.plan.is_none() {
+                    self.waiting = Some(served);
+                    return Ok(None);
+                }
+                Ok(Some(self.serve(served)))
+            }
+        }
     }
 
     fn check_measurement(&self, m: &Measurement) -> Result<(), SchedulerRejected> {
@@ -192,15 +292,15 @@ impl SchedulerLogic {
         Ok(())
     }
 
-    fn serve(&mut self, m: Measurement) -> Wake {
-        self.serving = Some(m);
+    fn serve(&mut self, s: Served) -> Wake {
+        self.serving = Some(s);
         Wake {
-            header: Header::at(m.sample_time_ns),
-            update_index: m.update_index,
-            sample_time_ns: m.sample_time_ns,
-            x: m.x,
-            y: m.y,
-            theta: m.theta,
+            header: Header::at(s.m.sample_time_ns),
+            update_index: s.m.update_index,
+            sample_time_ns: s.t_decide,
+            x: s.state.x,
+            y: s.state.y,
+            theta: s.state.theta,
         }
     }
 
@@ -211,7 +311,8 @@ impl SchedulerLogic {
     /// reference epoch that does not match the switch or lies after the update.
     pub fn on_control(&mut self, out: &ControlOutput) -> Result<(PredictionMsg, Command), SchedulerRejected> {
         let r = self.check_control(out);
-        let (m, ctx) = self.count(r)?;
+        let (served, ctx) = self.count(r)?;
+        let m = served.m;
         let (version, plan) = self
             .plan
             .as_ref()
@@ -222,13 +323,11 @@ impl SchedulerLogic {
             &self.spec.controller,
             plan,
             ctx,
-            t_k,
-            m.pose(),
+            served.t_decide,
+            served.state,
             out.velocity(),
         );
         self.serving = None;
-        self.earliest_sample = p.next;
-        self.over = p.next >= self.spec.trigger.horizon;
         let prediction = PredictionMsg {
             header: Header::at(t_k),
             update_index: out.update_index,
@@ -237,7 +336,7 @@ impl SchedulerLogic {
             reason: p.reason.code(),
             plan_version: *version,
         };
-        let command = Command {
+        let mut command = Command {
             header: Header::at(t_k),
             update_index: out.update_index,
             v: out.v,
@@ -245,19 +344,65 @@ impl SchedulerLogic {
             t_k_ns: t_k,
             t_next_ns: p.next,
             apply_from_ns: t_k,
+            link: LinkInfo::default(),
         };
+        let horizon = self.spec.trigger.horizon;
+        match (&mut self.channel, self.spec.channel) {
+            (Some(ch), Some(cfg)) => {
+                let arrival = m.link.arrival_ns;
+                let down = ch.centre.send_command(t_k, arrival, served.t_decide, p.next);
+                command.apply_from_ns = down.apply_from;
+                command.t_next_ns = down.t_next;
+                command.header = Header::at(down.send);
+                command.link = LinkInfo {
+                    link_seq: down.link_seq,
+                    send_ns: down.send,
+                    arrival_ns: down.arrival().unwrap_or(LinkInfo::NEVER),
+                    attempt: 0,
+                    delivered: down.tx.delivered as u8,
+                    duplicate: 0,
+                };
+                ch.duplicate = down.tx.duplicated.then(|| {
+                    let mut copy = command;
+                    copy.link.duplicate = 1;
+                    copy
+                });
+                self.earliest_sample = if down.tx.delivered {
+                    down.t_next
+                } else {
+                    cfg.retry_at(t_k, horizon)
+                };
+                self.over = down.run_over;
+            }
+            _ => {
+                self.earliest_sample = p.next;
+                self.over = p.next >= horizon;
+            }
+        }
         Ok((prediction, command))
     }
 
-    fn check_control(&self, out: &ControlOutput) -> Result<(Measurement, PhaseContext), SchedulerRejected> {
+    /// The second copy of the command [`on_control`](Self::on_control) just returned, when
+    /// the emulated channel duplicated it (publish it after the first); taken once.
+    pub fn take_duplicate(&mut self) -> Option<Command> {
+        self.channel.as_mut().and_then(|c| c.duplicate.take())
+    }
+
+    /// True once no measurement can follow: the last command reached the horizon, or (over
+    /// an emulated channel) the robot will not send again before it.
+    pub fn is_over(&self) -> bool {
+        self.over
+    }
+
+    fn check_control(&self, out: &ControlOutput) -> Result<(Served, PhaseContext), SchedulerRejected> {
         if !out.is_finite() {
             return Err(SchedulerRejected::NotFinite("control output"));
         }
-        let m = match self.serving {
-            Some(m) if m.update_index == out.update_index => m,
+        let served = match self.serving {
+            Some(s) if s.m.update_index == out.update_index => s,
             other => {
                 return Err(SchedulerRejected::UnexpectedControl {
-                    expected: other.map(|m| m.update_index),
+                    expected: other.map(|s| s.m.update_index),
                     got: out.update_index,
                 })
             }
@@ -267,14 +412,14 @@ impl SchedulerLogic {
             ControlOutputError::BadPhase(code) => SchedulerRejected::BadPhase(code),
             other => SchedulerRejected::InvalidControl(other),
         })?;
-        if ctx.reference_epoch > m.sample_time_ns {
+        if ctx.reference_epoch > served.t_decide {
             return Err(SchedulerRejected::EpochAfterUpdate {
                 index: out.update_index,
                 epoch: ctx.reference_epoch,
-                t_k: m.sample_time_ns,
+                t_k: served.t_decide,
             });
         }
-        Ok((m, ctx))
+        Ok((served, ctx))
     }
 
     /// True when the last command sent ends the run (its `t_next` is the horizon).
@@ -300,6 +445,7 @@ mod tests {
             y: 0.0,
             theta: std::f64::consts::PI,
             update_index: index,
+            ..Default::default()
         }
     }
 

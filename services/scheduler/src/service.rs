@@ -5,7 +5,7 @@ use anyhow::Result;
 use ipc_types::convert::plan_from_wire;
 use ipc_types::messages::{
     Command, ControlOutput, Measurement, PlanHeader, PlanSegmentWire, PredictionMsg, RunCommand, ServiceId,
-    ServiceState, Wake,
+    ServiceState, StatusEvent, Wake,
 };
 use stc_harness::stc_runtime::{Reactor, SliceSubscriber, TopicPublisher, TopicSubscriber};
 use stc_harness::{ServiceArgs, ServiceContext};
@@ -36,6 +36,7 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     let mut measurements = Vec::new();
     let mut controls = Vec::new();
     let mut rejected = 0u64;
+    let mut announced = false;
     loop {
         if reactor.wait(None)?.is_terminate() {
             break;
@@ -79,8 +80,9 @@ pub fn run(args: ServiceArgs) -> Result<()> {
                 Ok((p, cmd)) => {
                     predictions.publish(p)?;
                     downlink.publish(cmd)?;
-                    if logic.is_last(&cmd) {
-                        ctx.announce(ServiceState::Done)?;
+                    // The channel's second copy of a duplicated command: one more access.
+                    if let Some(copy) = logic.take_duplicate() {
+                        downlink.publish(copy)?;
                     }
                 }
                 Err(e) => {
@@ -88,6 +90,13 @@ pub fn run(args: ServiceArgs) -> Result<()> {
                     tracing::warn!("scheduler: rejected control output: {e}");
                 }
             }
+        }
+        // No measurement can follow: the last command reached the horizon or, over an
+        // emulated channel, the robot will not send again before it.
+        if logic.is_over() && !announced {
+            announced = true;
+            ctx.events[StatusEvent::Rejected.index()] = rejected;
+            ctx.announce(ServiceState::Done)?;
         }
     }
     if rejected > 0 {

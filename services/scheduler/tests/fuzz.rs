@@ -77,6 +77,7 @@ fn clean_run(spec: &RunSpec, plan_late: bool) -> Vec<(Input, Output)> {
             y: pose.y,
             theta: pose.theta,
             update_index: k,
+            ..Default::default()
         };
         let mut wake = match step(&mut s, Input::Measurement(m), &mut out) {
             Output::Measurement(Ok(w)) => w,
@@ -176,6 +177,7 @@ fn wild_measurement() -> impl Strategy<Value = Measurement> {
             y,
             theta,
             update_index: k,
+            ..Default::default()
         }
     })
 }
@@ -379,6 +381,7 @@ impl Expecting {
             y: 2.0,
             theta: 0.5,
             update_index: k,
+            ..Default::default()
         };
         // The control template: answers the pending measurement, all else valid.
         let t_k = self.pending.map(|m| m.sample_time_ns).unwrap_or(0);

@@ -136,6 +136,9 @@ fn main() -> anyhow::Result<()> {
                     y,
                     theta,
                     bytes: MEASUREMENT_BYTES,
+                    held_v: 0.0,
+                    held_w: 0.0,
+                    link: Default::default(),
                 }),
                 t,
             )?;
@@ -178,6 +181,7 @@ fn main() -> anyhow::Result<()> {
                     t_next_ns: t_next,
                     apply_from_ns: t + 500_000,
                     bytes: COMMAND_BYTES,
+                    link: Default::default(),
                 }),
                 t + 500_000,
             )?;

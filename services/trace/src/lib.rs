@@ -44,7 +44,7 @@ mod writer;
 pub use error::{Result, TraceError};
 pub use reader::{read_trace, Trace};
 pub use records::{
-    finite, ChannelLoadRecord, CommandRecord, ControllerRecord, GroundTruthRecord, Log, LogLevel,
+    finite, ChannelLoadRecord, CommandRecord, ControllerRecord, GroundTruthRecord, LinkRecord, Log, LogLevel,
     MeasurementRecord, PlanRecord, Pose3, PoseInFrame, PoseRecord, PredictionRecord, Quaternion, Record,
     RunInfo, SegmentRecord, Timestamp, Vector3, CLOCKS, PHASES, REASONS, WORLD_FRAME,
 };

@@ -109,6 +109,39 @@ pub struct MeasurementRecord {
     pub theta: f64,
     /// Payload size on the channel, bytes.
     pub bytes: u32,
+    /// Emulated channel: the linear velocity the robot held, m/s (0 without a channel).
+    #[serde(default, serialize_with = "finite")]
+    pub held_v: f64,
+    /// Emulated channel: the angular velocity the robot held, rad/s (0 without a channel).
+    #[serde(default, serialize_with = "finite")]
+    pub held_w: f64,
+    /// What the emulated channel did to this transmission (all 0 without a channel).
+    #[serde(flatten)]
+    pub link: LinkRecord,
+}
+
+/// What the emulated channel did to one transmission (fields of [`MeasurementRecord`] and
+/// [`CommandRecord`]; all 0 on a run without a `[channel]` section).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LinkRecord {
+    /// The direction's transmission number (1, 2, …; a duplicate's copy repeats it).
+    #[serde(default)]
+    pub link_seq: u64,
+    /// Run time of the send, ns.
+    #[serde(default)]
+    pub send_ns: i64,
+    /// Run time of the arrival, ns (i64::MAX when lost).
+    #[serde(default)]
+    pub arrival_ns: i64,
+    /// 0 at a commanded instant, n for the n-th consecutive resend after a timeout.
+    #[serde(default)]
+    pub attempt: u32,
+    /// 1 if delivered, 0 if lost.
+    #[serde(default)]
+    pub delivered: u8,
+    /// 1 for the second copy of a duplicated transmission.
+    #[serde(default)]
+    pub duplicate: u8,
 }
 
 /// `/downlink/command`: a command published to the robot on the shared channel.
@@ -134,6 +167,9 @@ pub struct CommandRecord {
     pub apply_from_ns: i64,
     /// Payload size on the channel, bytes.
     pub bytes: u32,
+    /// What the emulated channel did to this transmission (all 0 without a channel).
+    #[serde(flatten)]
+    pub link: LinkRecord,
 }
 
 /// `/controller/output`: what the controller computed at an update.

@@ -67,6 +67,16 @@ pub fn measurement(i: u64) -> MeasurementRecord {
         y: -TRICKY[((i + 3) % 10) as usize],
         theta: TRICKY[((i + 7) % 10) as usize],
         bytes: 48,
+        held_v: TRICKY[((i + 2) % 10) as usize],
+        held_w: 0.0,
+        link: stc_trace::LinkRecord {
+            link_seq: i,
+            send_ns: i as i64 * 100_000_000 - 250_000,
+            arrival_ns: i64::MAX,
+            attempt: u32::MAX,
+            delivered: 0,
+            duplicate: 1,
+        },
     }
 }
 
@@ -81,6 +91,7 @@ pub fn command(i: u64) -> CommandRecord {
         t_next_ns: (i as i64 + 1) * 100_000_000,
         apply_from_ns: i as i64 * 100_000_000 + 2_000_000,
         bytes: u32::MAX,
+        link: Default::default(),
     }
 }
 
