@@ -211,6 +211,9 @@ pub enum LinkError {
     /// `link_seq == 0`: not sent over the emulated channel, on a run that has one.
     #[error("transmission not sent over the emulated channel (link sequence 0)")]
     NotOnChannel,
+    /// Channel information on a run without an emulated channel.
+    #[error("channel information on a run without an emulated channel")]
+    NoChannel,
     /// A 0/1 flag with another value.
     #[error("link flag `{field}` is {value}, expected 0 or 1")]
     BadFlag {

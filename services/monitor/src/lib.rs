@@ -339,7 +339,7 @@ impl MonitorLogic {
             }
             None if *link != ipc_types::messages::LinkInfo::default() => Err(MonitorRejected::Link {
                 topic,
-                error: LinkError::NotOnChannel,
+                error: LinkError::NoChannel,
             }),
             None => Ok(None),
         }
@@ -1019,6 +1019,99 @@ mod tests {
         assert_eq!(m.rejected(), 18);
         let r = m.summary("sim", PublisherCounts::default()).report;
         assert_eq!((r.updates, r.d_rms_m, r.lyapunov_at_updates), (1, 1.0, vec![1.0]));
+    }
+
+    #[test]
+    fn every_channel_transmission_is_an_access_and_its_fate_is_counted() {
+        use ipc_types::messages::{Header, LinkInfo};
+        use stc_core::channel::{LinkConfig, Loss};
+        let link = LinkConfig {
+            delay_s: 0.005,
+            jitter_s: 0.0,
+            loss: Loss::None,
+            duplicate_p: 0.0,
+        };
+        let cfg = ChannelConfig {
+            uplink: link,
+            downlink: link,
+            compensate_delay: false,
+            seed: 0,
+        };
+        let mut m = MonitorLogic::new("s", "t", 1_000_000_000).with_channel(cfg);
+        let mut seq = 0;
+        let mut meas = |link_seq, t, attempt, delivered: bool, duplicate, index| {
+            seq += 1;
+            Measurement {
+                header: Header { t_ns: t, seq },
+                sample_time_ns: t,
+                update_index: index,
+                link: LinkInfo {
+                    link_seq,
+                    send_ns: t,
+                    arrival_ns: if delivered { t + 5_000_000 } else { LinkInfo::NEVER },
+                    attempt,
+                    delivered: delivered as u8,
+                    duplicate,
+                },
+                ..Default::default()
+            }
+        };
+        m.try_on_measurement(&meas(1, 0, 0, false, 0, 0)).unwrap();
+        m.try_on_measurement(&meas(2, 11_000_000, 1, true, 0, 0)).unwrap();
+        m.try_on_measurement(&meas(2, 11_000_000, 1, true, 1, 0)).unwrap();
+        // Refused (a gap in the link sequence; time going backwards), yet accesses.
+        assert!(matches!(
+            m.try_on_measurement(&meas(4, 20_000_000, 0, true, 0, 1)),
+            Err(MonitorRejected::Link { .. })
+        ));
+        assert!(m.try_on_measurement(&meas(3, 10_000_000, 0, true, 0, 1)).is_err());
+        let cmd = Command {
+            header: Header {
+                t_ns: 16_000_000,
+                seq: 1,
+            },
+            update_index: 0,
+            t_k_ns: 11_000_000,
+            t_next_ns: 100_000_000,
+            apply_from_ns: 21_000_000,
+            link: LinkInfo {
+                link_seq: 1,
+                send_ns: 16_000_000,
+                arrival_ns: LinkInfo::NEVER,
+                attempt: 0,
+                delivered: 0,
+                duplicate: 0,
+            },
+            ..Default::default()
+        };
+        m.try_on_command(&cmd).unwrap();
+        let s = m.summary("sim", PublisherCounts::default());
+        assert_eq!(
+            s.report.channel,
+            Some(ChannelStats {
+                uplink_transmissions: 5,
+                downlink_transmissions: 1,
+                uplink_lost: 1,
+                downlink_lost: 1,
+                duplicates: 1,
+                retransmissions: 1,
+            })
+        );
+        assert_eq!(s.channel.wireless_accesses, 6);
+        assert_eq!(m.rejected(), 2);
+        // Channel information on a run without a channel is refused.
+        let mut plain = MonitorLogic::new("s", "t", 1_000_000_000);
+        assert!(matches!(
+            plain.try_on_measurement(&meas(1, 0, 0, true, 0, 0)),
+            Err(MonitorRejected::Link {
+                error: LinkError::NoChannel,
+                ..
+            })
+        ));
+        assert_eq!(
+            plain.summary("sim", PublisherCounts::default()).report.channel,
+            None
+        );
     }
 
     #[test]

@@ -206,3 +206,204 @@ impl ChannelPlantLogic {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_types::convert::LinkError;
+    use stc_core::channel::{LinkConfig, Loss};
+
+    fn spec(up_loss: f64, down_loss: f64) -> RunSpec {
+        let mut s = stc_core::preset("paper-reach").unwrap();
+        let link = |p| LinkConfig {
+            delay_s: 0.005,
+            jitter_s: 0.002,
+            loss: Loss::Independent { p },
+            duplicate_p: 0.0,
+        };
+        s.channel = Some(ChannelConfig {
+            uplink: link(up_loss),
+            downlink: link(down_loss),
+            compensate_delay: true,
+            seed: 3,
+        });
+        s.compile().unwrap()
+    }
+
+    fn measurements(step: &ChannelStep) -> Vec<Measurement> {
+        step.outputs
+            .iter()
+            .filter_map(|o| match o {
+                PlantOutput::Measurement(m) => Some(*m),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn intervals(step: &ChannelStep) -> Vec<GroundTruthHeader> {
+        step.outputs
+            .iter()
+            .filter_map(|o| match o {
+                PlantOutput::GroundTruth(h, _) => Some(*h),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// The command answering the awaited measurement `m`, delivered 5 ms after it arrived.
+    fn command_for(m: &Measurement, cfg: &ChannelConfig, t_next: Nanos) -> Command {
+        let send = m.link.arrival_ns;
+        Command {
+            header: Header::at(send),
+            update_index: m.update_index,
+            v: 0.1,
+            w: 0.0,
+            t_k_ns: m.sample_time_ns,
+            t_next_ns: t_next,
+            apply_from_ns: send + cfg.downlink.max_delay(),
+            link: LinkInfo {
+                link_seq: 1,
+                send_ns: send,
+                arrival_ns: send + 5_000_000,
+                attempt: 0,
+                delivered: 1,
+                duplicate: 0,
+            },
+        }
+    }
+
+    #[test]
+    fn a_dead_uplink_runs_to_the_horizon_on_its_own() {
+        let s = spec(1.0, 0.0);
+        let mut p = ChannelPlantLogic::new(&s, s.channel.unwrap());
+        let step = p.start();
+        assert!(step.done && p.is_over());
+        let ms = measurements(&step);
+        let timeout = s.channel.unwrap().retransmit_timeout();
+        // A resend every timeout, all lost, all for update 0, the attempt counting up.
+        assert_eq!(ms.len() as i64, (s.trigger.horizon + timeout - 1) / timeout);
+        for (i, m) in ms.iter().enumerate() {
+            assert_eq!(
+                (m.update_index, m.link.attempt, m.link.link_seq),
+                (0, i as u32, i as u64 + 1)
+            );
+            assert_eq!((m.link.delivered, m.link.arrival_ns), (0, LinkInfo::NEVER));
+            assert_eq!(m.sample_time_ns, i as i64 * timeout);
+        }
+        // The ground truth covers the run without a gap, before any update, the last final.
+        let gt = intervals(&step);
+        assert!(gt
+            .windows(2)
+            .all(|w| w[0].interval_end_ns == w[1].interval_start_ns));
+        assert!(gt.iter().all(|h| h.updates_before == 0));
+        assert_eq!(gt.last().unwrap().interval_end_ns, s.trigger.horizon);
+        assert_eq!(gt.iter().filter(|h| h.is_final == 1).count(), 1);
+        assert_eq!(p.start(), ChannelStep::default());
+    }
+
+    #[test]
+    fn commands_are_validated_and_a_refusal_changes_nothing() {
+        let s = spec(0.0, 0.0);
+        let cfg = s.channel.unwrap();
+        let mut p = ChannelPlantLogic::new(&s, cfg);
+        let first = p.start();
+        assert!(!first.done && intervals(&first).is_empty());
+        let m = measurements(&first)[0];
+        assert_eq!((m.link.delivered, m.update_index), (1, 0));
+        let good = command_for(&m, &cfg, 2_000_000_000);
+        let with = |f: &dyn Fn(&mut Command)| {
+            let mut c = good;
+            f(&mut c);
+            c
+        };
+        assert_eq!(
+            p.on_command(&with(&|c| c.v = f64::NAN)),
+            Err(CommandRejected::NotFinite(0))
+        );
+        for (bad, what) in [
+            (with(&|c| c.link.link_seq = 2), "sequence gap"),
+            (with(&|c| c.link.duplicate = 1), "duplicate of nothing"),
+            (
+                with(&|c| c.link.arrival_ns = c.link.send_ns - 1),
+                "arrives before it is sent",
+            ),
+            (with(&|c| c.link.delivered = 3), "bad flag"),
+        ] {
+            assert!(
+                matches!(p.on_command(&bad), Err(CommandRejected::Link(_))),
+                "{what}"
+            );
+        }
+        assert!(matches!(
+            p.on_command(&with(&|c| c.update_index = 1)),
+            Err(CommandRejected::UnexpectedUpdate { .. })
+        ));
+        for (bad, what) in [
+            (with(&|c| c.t_k_ns = 1), "t_k is not the sample instant"),
+            (
+                with(&|c| c.apply_from_ns = c.link.arrival_ns - 1),
+                "applies before it arrives",
+            ),
+            (
+                with(&|c| c.t_next_ns = c.apply_from_ns - 1),
+                "next sample before it applies",
+            ),
+            (
+                with(&|c| c.t_next_ns = s.trigger.horizon + 1),
+                "after the horizon",
+            ),
+        ] {
+            assert!(
+                matches!(p.on_command(&bad), Err(CommandRejected::BadTimes { .. })),
+                "{what}"
+            );
+        }
+        // None of that moved the robot: the good command applies as if alone.
+        let step = p.on_command(&good).unwrap();
+        let gt = intervals(&step);
+        assert_eq!(gt.len(), 2);
+        assert_eq!(
+            (gt[0].interval_start_ns, gt[0].interval_end_ns),
+            (0, good.apply_from_ns)
+        );
+        assert_eq!(
+            (gt[1].interval_start_ns, gt[1].interval_end_ns),
+            (good.apply_from_ns, good.t_next_ns)
+        );
+        assert!(gt.iter().all(|h| h.updates_before == 1));
+        let next = measurements(&step)[0];
+        assert_eq!(
+            (next.update_index, next.link.attempt, next.link.link_seq),
+            (1, 0, 2)
+        );
+        assert_eq!((next.sample_time_ns, next.held_v), (good.t_next_ns, 0.1));
+        // Its duplicate copy is discarded; the same transmission again is refused.
+        assert_eq!(
+            p.on_command(&with(&|c| c.link.duplicate = 1)),
+            Ok(ChannelStep::default())
+        );
+        assert!(matches!(
+            p.on_command(&good),
+            Err(CommandRejected::Link(LinkError::UnknownSequence { .. }))
+        ));
+    }
+
+    #[test]
+    fn a_lost_command_makes_the_robot_resend_after_its_timeout() {
+        let s = spec(0.0, 0.0);
+        let cfg = s.channel.unwrap();
+        let mut p = ChannelPlantLogic::new(&s, cfg);
+        let m = measurements(&p.start())[0];
+        let mut lost = command_for(&m, &cfg, 2_000_000_000);
+        (lost.link.delivered, lost.link.arrival_ns) = (0, LinkInfo::NEVER);
+        let step = p.on_command(&lost).unwrap();
+        let retry = cfg.retransmit_timeout();
+        let gt = intervals(&step);
+        assert_eq!(gt.len(), 1);
+        // Held still (no command yet) until the timeout, in the context of the lost update.
+        assert_eq!((gt[0].interval_end_ns, gt[0].updates_before), (retry, 1));
+        let again = measurements(&step)[0];
+        assert_eq!((again.update_index, again.link.attempt), (1, 1));
+        assert_eq!((again.sample_time_ns, again.held_v), (retry, 0.0));
+    }
+}

@@ -117,6 +117,10 @@ impl WallPlantLogic {
         if !(cmd.v.is_finite() && cmd.w.is_finite()) {
             return Err(CommandRejected::NotFinite(cmd.update_index));
         }
+        // The wall-clock plant has no emulated channel.
+        if cmd.link != ipc_types::messages::LinkInfo::default() {
+            return Err(CommandRejected::Link(ipc_types::convert::LinkError::NoChannel));
+        }
         if cmd.update_index != self.expected_update {
             return Err(CommandRejected::UnexpectedUpdate {
                 expected: self.expected_update,

@@ -191,7 +191,11 @@ impl SchedulerLogic {
             let r = self.channel_measurement(m);
             return self.count(r);
         }
-        let r = self.check_measurement(m);
+        let r = if m.link != LinkInfo::default() {
+            Err(SchedulerRejected::Link(LinkError::NoChannel))
+        } else {
+            self.check_measurement(m)
+        };
         self.count(r)?;
         self.next_measurement += 1;
         let served = Served {
@@ -582,6 +586,103 @@ mod tests {
             .unwrap()
             .is_some());
         assert_eq!(sch.rejected(), 9);
+    }
+
+    fn channel_spec(up_loss: f64) -> RunSpec {
+        use stc_core::channel::{ChannelConfig, LinkConfig, Loss};
+        let mut s = stc_core::preset("paper-reach").unwrap();
+        let link = LinkConfig {
+            delay_s: 0.005,
+            jitter_s: 0.002,
+            loss: Loss::Independent { p: up_loss },
+            duplicate_p: 0.0,
+        };
+        s.channel = Some(ChannelConfig {
+            uplink: link,
+            downlink: link,
+            compensate_delay: true,
+            seed: 1,
+        });
+        s.compile().unwrap()
+    }
+
+    fn sent(seq: u64, t: i64, attempt: u32, arrival: Option<i64>) -> Measurement {
+        Measurement {
+            link: LinkInfo {
+                link_seq: seq,
+                send_ns: t,
+                arrival_ns: arrival.unwrap_or(LinkInfo::NEVER),
+                attempt,
+                delivered: arrival.is_some() as u8,
+                duplicate: 0,
+            },
+            ..measurement(0, t)
+        }
+    }
+
+    #[test]
+    fn over_a_channel_only_delivered_first_copies_are_served_at_their_decision_instant() {
+        let s = channel_spec(0.2);
+        let cfg = s.channel.unwrap();
+        let mut sch = SchedulerLogic::new(s.clone());
+        sch.on_plan(1, s.plan.clone());
+        // Lost: nothing to serve; the robot resends at its retry instant, not before.
+        assert_eq!(sch.on_measurement(&sent(1, 0, 0, None)), Ok(None));
+        let retry = cfg.retry_at(0, s.trigger.horizon);
+        let arrival = retry + 5_000_000;
+        assert!(matches!(
+            sch.on_measurement(&sent(2, retry - 1, 1, Some(arrival - 1))),
+            Err(SchedulerRejected::BadSampleTime { .. })
+        ));
+        // Not on the channel, a gap in the sequence, an impossible arrival.
+        for bad in [
+            Measurement {
+                link: LinkInfo::default(),
+                ..sent(2, retry, 1, Some(arrival))
+            },
+            sent(3, retry, 1, Some(arrival)),
+            sent(2, retry, 1, Some(retry + 8_000_000)),
+        ] {
+            assert!(
+                matches!(sch.on_measurement(&bad), Err(SchedulerRejected::Link(_))),
+                "{bad:?}"
+            );
+        }
+        assert_eq!(sch.rejected(), 4);
+        let m = sent(2, retry, 1, Some(arrival));
+        let wake = sch.on_measurement(&m).unwrap().unwrap();
+        // The law is computed at t_a = arrival + d_down,max.
+        assert_eq!(wake.sample_time_ns, arrival + cfg.downlink.max_delay());
+        // The duplicate copy is discarded, not refused.
+        let mut dup = m;
+        dup.link.duplicate = 1;
+        assert_eq!(sch.on_measurement(&dup), Ok(None));
+        assert_eq!(sch.rejected(), 4);
+        let (pred, cmd) = sch.on_control(&output_for(&s, &wake)).unwrap();
+        assert_eq!((pred.t_k_ns, cmd.t_k_ns), (retry, retry));
+        assert_eq!(cmd.apply_from_ns, wake.sample_time_ns);
+        assert!(cmd.t_next_ns >= cmd.apply_from_ns && cmd.t_next_ns >= pred.t_next_ns);
+        assert_eq!((cmd.link.link_seq, cmd.link.send_ns), (1, arrival));
+        assert!(!sch.is_over());
+    }
+
+    #[test]
+    fn over_a_dead_uplink_the_scheduler_knows_when_the_robot_stops_sending() {
+        let s = channel_spec(1.0);
+        let cfg = s.channel.unwrap();
+        let mut sch = SchedulerLogic::new(s.clone());
+        sch.on_plan(1, s.plan.clone());
+        let (mut t, mut seq) = (0, 1);
+        while !sch.is_over() {
+            assert_eq!(
+                sch.on_measurement(&sent(seq, t, (seq - 1) as u32, None)),
+                Ok(None)
+            );
+            t = cfg.retry_at(t, s.trigger.horizon);
+            seq += 1;
+        }
+        assert_eq!(t, s.trigger.horizon);
+        assert_eq!(sch.rejected(), 0);
     }
 
     #[test]
