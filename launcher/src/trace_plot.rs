@@ -75,9 +75,14 @@ pub fn plot_data_from_trace(path: &Path) -> Result<(Scenario, PlotData)> {
             lyapunov: Some(v),
         });
     }
+    // Over an emulated channel only a delivered first copy starts an update (lost
+    // transmissions, retransmissions and duplicate copies are recorded too).
+    let starts_update = |m: &&stc_trace::MeasurementRecord| {
+        m.link.link_seq == 0 || (m.link.delivered == 1 && m.link.duplicate == 0)
+    };
     let updates = intervals
         .iter()
-        .zip(&trace.measurements)
+        .zip(trace.measurements.iter().filter(starts_update))
         .map(|(&(t_k, end, _, _, lyapunov), m)| PlotUpdate {
             t_s: to_seconds(t_k),
             x: m.x,

@@ -542,6 +542,86 @@ mod tests {
     }
 
     #[test]
+    fn the_robot_end_and_the_centre_end_agree_on_every_fate() {
+        let cfg = ChannelConfig {
+            uplink: LinkConfig {
+                delay_s: 0.005,
+                jitter_s: 0.002,
+                loss: Loss::Independent { p: 0.3 },
+                duplicate_p: 0.1,
+            },
+            downlink: LinkConfig {
+                delay_s: 0.003,
+                jitter_s: 0.001,
+                loss: Loss::Independent { p: 0.3 },
+                duplicate_p: 0.1,
+            },
+            compensate_delay: true,
+            seed: 9,
+        };
+        let horizon = 5_000_000_000;
+        let (mut robot, mut centre) = (RobotEnd::new(cfg, horizon), CentreEnd::new(cfg, horizon));
+        let (mut t, mut sends, mut updates) = (0, 0u64, 0u64);
+        loop {
+            let up = robot.send(t);
+            sends += 1;
+            assert_eq!(up.update_index, updates);
+            let pose = Pose::new(1.0, 2.0, 0.5);
+            let step = match centre.on_measurement(t, up.tx.delivered, up.tx.delay, pose, up.held) {
+                CentreNext::Decide { t_decide, .. } => {
+                    assert_eq!(up.step.next, RobotNext::AwaitCommand);
+                    let arrival = up.arrival().unwrap();
+                    assert_eq!(t_decide, arrival + cfg.downlink.max_delay());
+                    let down = centre.send_command(t, arrival, t_decide, t_decide + 100_000_000);
+                    assert_eq!(down.apply_from, t_decide);
+                    updates += 1;
+                    let u = Velocity::new(0.1, 0.0);
+                    assert!(robot.on_command(up.update_index + 1, true, u, 0, 0).is_none());
+                    let step = robot
+                        .on_command(
+                            up.update_index,
+                            down.tx.delivered,
+                            u,
+                            down.apply_from,
+                            down.t_next,
+                        )
+                        .unwrap();
+                    assert_eq!(down.run_over, step.next == RobotNext::End);
+                    step
+                }
+                CentreNext::Lost { run_over } => {
+                    assert_eq!(run_over, up.step.next == RobotNext::End);
+                    up.step
+                }
+                CentreNext::TooLate => {
+                    assert_eq!(up.step.next, RobotNext::End);
+                    up.step
+                }
+            };
+            // The holds go forward in time and end where the robot samples next.
+            let ends: Vec<Nanos> = step.holds().iter().map(|h| h.1).collect();
+            assert!(ends.windows(2).all(|w| w[0] <= w[1]));
+            match step.next {
+                RobotNext::Send(next) => {
+                    assert!(next > t && ends.last() == Some(&next));
+                    t = next;
+                }
+                RobotNext::End => break,
+                RobotNext::AwaitCommand => panic!("a command was answered"),
+            }
+        }
+        let s = robot.stats().merged(centre.stats());
+        assert_eq!(s.uplink_transmissions, sends + robot.stats().duplicates);
+        assert_eq!(s.downlink_transmissions, updates + centre.stats().duplicates);
+        let lost = s.uplink_lost + s.downlink_lost;
+        assert!(lost > 10 && s.duplicates > 0, "{s:?}");
+        assert!(
+            s.retransmissions == lost || s.retransmissions + 1 == lost,
+            "{s:?}"
+        );
+    }
+
+    #[test]
     fn loss_rates_match_their_models() {
         let n = 100_000;
         let mut l = link(Loss::Independent { p: 0.2 });
