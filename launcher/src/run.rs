@@ -96,10 +96,10 @@ const STOP_GRACE: Duration = Duration::from_secs(3);
 /// Validates everything the user gave before any process starts.
 fn prepare(args: &RunArgs) -> Result<(stc_core::Scenario, PathBuf), CommandError> {
     let (scenario, _spec) = args.scenario.load_spec()?;
-    if scenario.channel.is_some() {
+    if scenario.channel.is_some() && args.clock == ClockMode::Wall {
         return Err(CommandError::Input(
             "the scenario has a [channel] section: the emulated delayed, lossy channel runs in \
-             `stc simulate` only; the five-process system does not emulate it yet"
+             simulated time only (--clock sim, the default); --clock wall does not emulate it"
                 .to_string(),
         ));
     }
@@ -150,11 +150,17 @@ pub fn run(args: &RunArgs) -> Result<(SystemSummary, PathBuf), CommandError> {
     std::fs::write(&scenario_file, scenario.to_toml())
         .map_err(|e| CommandError::Input(format!("cannot write {}: {e}", scenario_file.display())))?;
     let run_id = format!("r{}", run_stamp().replace('-', "_"));
-    let summary = supervise(args, &run_id, &scenario_file, &out)?;
+    let summary = supervise(args, &run_id, &scenario_file, &out, scenario.channel.is_some())?;
     Ok((summary, out))
 }
 
-fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> Result<SystemSummary> {
+fn supervise(
+    args: &RunArgs,
+    run_id: &str,
+    scenario_file: &Path,
+    out: &Path,
+    channel: bool,
+) -> Result<SystemSummary> {
     let ns = Namespace::new(run_id, 0)?;
     let node = create_node(&format!("stc-launcher-{run_id}"))?;
     let counters = Counters::new();
@@ -200,7 +206,7 @@ fn supervise(args: &RunArgs, run_id: &str, scenario_file: &Path, out: &Path) -> 
     let failure = loop {
         if let Some(exit) = group.next_exit(Duration::ZERO) {
             let id = ServiceId::ALL.into_iter().find(|s| s.name() == exit.service);
-            match restart_refusal(args, &exit, id, started, &done, &restarts) {
+            match restart_refusal(args, &exit, id, started, &done, &restarts, channel) {
                 Some(reason) => break Some(reason),
                 None => {
                     let id = id.expect("a restartable service");
@@ -333,6 +339,7 @@ fn restart_refusal(
     started: bool,
     done: &[bool; 5],
     restarts: &[u32; 5],
+    channel: bool,
 ) -> Option<String> {
     let died = format!("service {} {}", exit.service, exit.describe());
     let ended = format!("{died} before the run ended");
@@ -352,6 +359,10 @@ fn restart_refusal(
         ServiceId::Trajectory => Some(
             "the trajectory generator holds the plan its peers get from the topic's history; \
              restarting it is not supported",
+        ),
+        ServiceId::Scheduler if channel => Some(
+            "over an emulated channel the scheduler holds the downlink's seeded stream and the \
+             remote centre's retransmission state, which a new process cannot restore",
         ),
         _ => None,
     };

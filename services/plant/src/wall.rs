@@ -117,6 +117,10 @@ impl WallPlantLogic {
         if !(cmd.v.is_finite() && cmd.w.is_finite()) {
             return Err(CommandRejected::NotFinite(cmd.update_index));
         }
+        // The wall-clock plant has no emulated channel.
+        if cmd.link != ipc_types::messages::LinkInfo::default() {
+            return Err(CommandRejected::Link(ipc_types::convert::LinkError::NoChannel));
+        }
         if cmd.update_index != self.expected_update {
             return Err(CommandRejected::UnexpectedUpdate {
                 expected: self.expected_update,
@@ -151,7 +155,8 @@ impl WallPlantLogic {
         self.advance(if is_final { self.horizon } else { now });
         let ground_truth = GroundTruthHeader {
             header: Header::at(self.interval_start),
-            update_index: self.interval_update,
+            interval_index: self.interval_update,
+            updates_before: self.interval_update + 1,
             interval_start_ns: self.interval_start,
             interval_end_ns: self.plant.time(),
             is_final: is_final as u8,
@@ -188,6 +193,7 @@ mod tests {
             t_k_ns: t_k,
             t_next_ns: t_next,
             apply_from_ns: t_k,
+            ..Default::default()
         }
     }
 

@@ -44,6 +44,7 @@ pub fn run(args: ServiceArgs) -> Result<()> {
     let mut controls = Vec::new();
     // Plans refused on the wire (the logic counts everything else it refuses).
     let mut wire_rejected = 0u64;
+    let mut announced = false;
     loop {
         if reactor.wait(None)?.is_terminate() {
             break;
@@ -92,9 +93,9 @@ pub fn run(args: ServiceArgs) -> Result<()> {
                 Ok((p, cmd)) => {
                     predictions.publish(p)?;
                     downlink.publish(cmd)?;
-                    if logic.is_last(&cmd) {
-                        ctx.set_rejected(logic.rejected() + wire_rejected);
-                        ctx.announce(ServiceState::Done)?;
+                    // The channel's second copy of a duplicated command: one more access.
+                    if let Some(copy) = logic.take_duplicate() {
+                        downlink.publish(copy)?;
                     }
                 }
                 Err(e) => tracing::warn!("scheduler: rejected control output: {e}"),
@@ -119,6 +120,13 @@ pub fn run(args: ServiceArgs) -> Result<()> {
                 }
                 _ => {}
             }
+        }
+        // No measurement can follow: the last command reached the horizon or, over an
+        // emulated channel, the robot will not send again before it.
+        if logic.is_over() && !announced {
+            announced = true;
+            ctx.set_rejected(logic.rejected() + wire_rejected);
+            ctx.announce(ServiceState::Done)?;
         }
     }
     let rejected = logic.rejected() + wire_rejected;
