@@ -191,10 +191,14 @@ fn approach_lyapunov_rule(
     v0: f64,
 ) -> bool {
     let g = &cfg.approach;
-    let (d, along, across) = bearing(robot.pose, robot.sin_theta, robot.cos_theta, reference.pose);
-    if d > cfg.arrival_tolerance_m && across != 0.0 {
-        let (s, c) = (across / d, along / d);
-        let (abs_lo, abs_hi) = alpha_magnitude_bounds(s, c);
+    if let Some(AlphaBracket {
+        d,
+        s,
+        c,
+        abs_lo,
+        abs_hi,
+    }) = AlphaBracket::at(cfg, robot, reference)
+    {
         let p = -g.lambda * d * u.v * c;
         // α q = |α| k, with k = sign(α) q.
         let k = (-u.w + u.v * (s / d)) * s.signum();
@@ -223,16 +227,41 @@ fn approach_lyapunov_rule(
     approach_lyapunov_rate(g, e, u) >= 0.0 && approach_lyapunov(g, e) >= v0
 }
 
-/// Bounds on `|α|` from `sin α` and `cos α`: `|s| ≤ asin|s| ≤ (π/2)|s|`, and `|α|` is
-/// `asin|s|` when `cos α ≥ 0`, else `π − asin|s|`.
-#[inline]
-fn alpha_magnitude_bounds(s: f64, c: f64) -> (f64, f64) {
-    use std::f64::consts::{FRAC_PI_2, PI};
-    let a = s.abs();
-    if c >= 0.0 {
-        (a, FRAC_PI_2 * a)
-    } else {
-        (PI - FRAC_PI_2 * a, PI - a)
+/// What the approach rules know of α at a point without computing it: `d`, `s = sin α`,
+/// `c = cos α`, and bounds on `|α|` — `|s| ≤ asin|s| ≤ (π/2)|s|`, and `|α|` is `asin|s|`
+/// when `cos α ≥ 0`, else `π − asin|s|`; α has the sign of `sin α`.
+struct AlphaBracket {
+    d: f64,
+    s: f64,
+    c: f64,
+    abs_lo: f64,
+    abs_hi: f64,
+}
+
+impl AlphaBracket {
+    /// `None` where α is 0 by definition (inside the arrival tolerance) or `sin α = 0`: the
+    /// exact evaluation is as cheap there.
+    #[inline]
+    fn at(cfg: &ControllerConfig, robot: ArcPoint, reference: &crate::laws::ReferenceState) -> Option<Self> {
+        use std::f64::consts::{FRAC_PI_2, PI};
+        let (d, along, across) = bearing(robot.pose, robot.sin_theta, robot.cos_theta, reference.pose);
+        if d <= cfg.arrival_tolerance_m || across == 0.0 {
+            return None;
+        }
+        let (s, c) = (across / d, along / d);
+        let a = s.abs();
+        let (abs_lo, abs_hi) = if c >= 0.0 {
+            (a, FRAC_PI_2 * a)
+        } else {
+            (PI - FRAC_PI_2 * a, PI - a)
+        };
+        Some(Self {
+            d,
+            s,
+            c,
+            abs_lo,
+            abs_hi,
+        })
     }
 }
 
@@ -250,10 +279,14 @@ fn approach_error_rule(
     threshold: f64,
 ) -> bool {
     let g = &cfg.approach;
-    let (d, along, across) = bearing(robot.pose, robot.sin_theta, robot.cos_theta, reference.pose);
-    if d > cfg.arrival_tolerance_m && across != 0.0 {
-        let (s, c) = (across / d, along / d);
-        let (abs_lo, abs_hi) = alpha_magnitude_bounds(s, c);
+    if let Some(AlphaBracket {
+        d,
+        s,
+        c,
+        abs_lo,
+        abs_hi,
+    }) = AlphaBracket::at(cfg, robot, reference)
+    {
         let dv = u.v - g.k_v1 * c * d;
         let g1 = -dv * c;
         let r = -u.w + g.k_v1 * c * s + dv * (s / d);
