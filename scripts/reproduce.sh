@@ -40,6 +40,10 @@ run table1-radius-20 montecarlo --table 1 --start-radius 20 --markdown "$RESULTS
 run table2-radius-10 montecarlo --table 2 --start-radius 10 --markdown "$RESULTS/table2-radius-10.md"
 run table2-radius-70 montecarlo --table 2 --start-radius 70 --markdown "$RESULTS/table2-radius-70.md"
 
+# Issue 6's table: the realistic P3-DX over the delayed, lossy channel, 20 seeds per cell.
+echo "+ scripts/channel_table.py $STC" >&2
+python3 scripts/channel_table.py "$STC" > "$RESULTS/channel.md"
+
 # The figures: Fig. 3-4 (paper-reach), 5-6 (paper-track), 9-11 (paper-experiment).
 for p in paper-reach paper-track paper-experiment; do
     echo "+ stc plot --preset $p --out $FIGURES --format png" >&2
