@@ -639,6 +639,11 @@ fn a_killed_scheduler_is_restarted_and_the_run_is_exactly_the_uninterrupted_one(
 }
 
 #[test]
+fn a_killed_trajectory_generator_is_restarted_and_the_run_is_exactly_the_uninterrupted_one() {
+    check_restart_is_exact("trajectory");
+}
+
+#[test]
 fn restart_never_and_unrestartable_services_end_the_run() {
     // `--restart never` (the default, spelled out): today's behaviour.
     let dir = tempfile::tempdir().unwrap();

@@ -44,11 +44,11 @@ pub struct RunArgs {
     #[arg(long)]
     pub no_pin: bool,
     /// What to do when a service dies mid-run (killed by a signal, or exiting with a
-    /// non-zero code): `never` ends the run; `on-failure` restarts the controller or the
-    /// scheduler, which re-join the running loop where it stopped (in sim mode the run's
-    /// record is then exactly that of an uninterrupted run). The plant (the robot), the
-    /// monitor (the record) and the trajectory generator are never restarted: their death
-    /// ends the run.
+    /// non-zero code): `never` ends the run; `on-failure` restarts the controller, the
+    /// scheduler or the trajectory generator, which re-join the running loop where it stopped
+    /// (in sim mode the run's record is then exactly that of an uninterrupted run). The plant
+    /// (the robot) and the monitor (the record) are never restarted, nor the scheduler over
+    /// an emulated channel: their death ends the run.
     #[arg(long, value_enum, default_value_t = RestartPolicy::Never)]
     pub restart: RestartPolicy,
     /// With `--restart on-failure`: how many times each service may be restarted in one run;
@@ -63,7 +63,8 @@ pub enum RestartPolicy {
     /// End the run: every other service is stopped, exit code 1.
     #[default]
     Never,
-    /// Restart a restartable service (controller, scheduler), up to `--max-restarts` times.
+    /// Restart a restartable service (controller, scheduler, trajectory generator), up to
+    /// `--max-restarts` times.
     OnFailure,
 }
 
@@ -355,10 +356,6 @@ fn restart_refusal(
         ServiceId::Monitor => Some(
             "the monitor owns the run's record: what was published while it was down would be \
              missing from the trace and the channel accounting",
-        ),
-        ServiceId::Trajectory => Some(
-            "the trajectory generator holds the plan its peers get from the topic's history; \
-             restarting it is not supported",
         ),
         ServiceId::Scheduler if channel => Some(
             "over an emulated channel the scheduler holds the downlink's seeded stream and the \

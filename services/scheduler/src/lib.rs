@@ -190,6 +190,11 @@ impl SchedulerLogic {
 
     /// [`on_plan`](Self::on_plan) with the refusal of a stale version as an error.
     pub fn accept_plan(&mut self, version: u64, plan: Plan) -> Result<Option<Wake>, SchedulerRejected> {
+        // The plan in use, published again (by a restarted trajectory generator): nothing
+        // changes, and nothing is wrong.
+        if matches!(&self.plan, Some((current, p)) if *current == version && *p == plan) {
+            return Ok(None);
+        }
         let r = match self.plan {
             Some((current, _)) if version <= current => Err(SchedulerRejected::StalePlan {
                 current,
@@ -576,8 +581,13 @@ mod tests {
         let mut sch = SchedulerLogic::new(s.clone());
         assert_eq!(sch.rejected(), 0);
         assert!(sch.accept_plan(2, s.plan.clone()).unwrap().is_none());
+        // The same plan again (a restarted generator) is a repeat, not a rejection...
+        assert_eq!(sch.accept_plan(2, s.plan.clone()), Ok(None));
+        assert_eq!(sch.rejected(), 0);
+        // ...but another plan under the same version, or an older version, is stale.
+        let other = stc_core::plan::Plan::fixed(stc_core::kinematics::Pose::new(1.0, 2.0, 0.0));
         assert_eq!(
-            sch.accept_plan(2, s.plan.clone()),
+            sch.accept_plan(2, other),
             Err(SchedulerRejected::StalePlan { current: 2, got: 2 })
         );
         assert!(sch.on_plan(1, s.plan.clone()).is_none());

@@ -26,13 +26,15 @@ pub fn run(args: ServiceArgs) -> Result<()> {
         if control.contains(&RunCommand::Stop) {
             break;
         }
-        if !started && control.contains(&RunCommand::Start) {
+        // Published at the start; a restarted generator (`--rejoin`, told by the launcher's
+        // `Rejoined`) publishes the same plan again, which its peers take as a repeat.
+        let rejoined = control.contains(&RunCommand::Rejoined);
+        if !started && (control.contains(&RunCommand::Start) || (ctx.args.rejoin && rejoined)) {
             started = true;
             let (header, segments) = logic.message(0);
             plans.publish(header, &segments)?;
-        }
-        // A restarted service gets the plan from the topic's history.
-        if started && control.contains(&RunCommand::Rejoined) {
+        } else if started && rejoined {
+            // A restarted peer gets the plan from the topic's history.
             plans.redeliver()?;
         }
         if control.contains(&RunCommand::Finish) {
