@@ -451,7 +451,9 @@ impl Expecting {
                     (1, t_k + 1 + spread, t_k + 1 + spread);
                 Input::Control(o)
             }
-            11 if self.plan.is_some() => Input::Plan(self.plan.unwrap_or(0).saturating_sub(c.n % 3)),
+            // An older version (the same plan under the version in use is a repeat from a
+            // restarted generator, accepted; a different plan under it is a unit test).
+            11 if self.plan.is_some() => Input::Plan(self.plan.unwrap_or(0).saturating_sub(1 + c.n % 3)),
             _ => {
                 // A measurement with a non-finite pose is refused in every state.
                 Input::Measurement(Measurement { x: f64::NAN, ..m })
