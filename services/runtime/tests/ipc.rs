@@ -145,9 +145,11 @@ fn slice_of_100k_samples_round_trips_intact() {
     const LENS: [usize; 4] = [10, 100_000, 3, 65_537];
     let ns = unique_ns("slice");
     let ready = Arc::new(AtomicBool::new(false));
+    let received = Arc::new(AtomicBool::new(false));
 
     let ns_p = ns.clone();
     let ready_p = Arc::clone(&ready);
+    let received_p = Arc::clone(&received);
     let publisher = thread::spawn(move || -> Result<()> {
         let rt = Runtime::new("test-plant", ns_p)?;
         let mut gt = rt.slice_publisher::<GroundTruthHeader>()?;
@@ -167,6 +169,12 @@ fn slice_of_100k_samples_round_trips_intact() {
             };
             assert_eq!(gt.publish(header, &samples)?, k as u64 + 1);
         }
+        // Stay alive until everything was received, as the plant does until the run's Stop:
+        // a publisher that grew its data segment (the 100k slice) and went away takes the
+        // segment with it, and a subscriber that had not mapped it yet loses that sample
+        // (iceoryx2 #1724, "Lost a sample ... when a sender has reallocated its data segment
+        // and gone out of scope"; seen here under load).
+        wait_flag(&received_p);
         Ok(())
     });
 
@@ -201,6 +209,7 @@ fn slice_of_100k_samples_round_trips_intact() {
                 other => bail!("monitor: unexpected {other:?}"),
             }
         }
+        received.store(true, Ordering::SeqCst);
         assert_eq!(gt.seq_gaps(), 0);
         Ok(())
     });
