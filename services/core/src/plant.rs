@@ -40,7 +40,7 @@ impl IdealPlant {
     /// samples on the metric grid (multiples of `grid`) in `[now, until)` to `samples`.
     ///
     /// The final pose is the exact arc from the pose at the start of the interval; the
-    /// samples walk that same arc ([`ArcWalk`], within ~1e-13 m of it), so no error
+    /// samples walk that same arc ([`ArcWalk`], within ~1e-12 m of it), so no error
     /// accumulates within or across intervals.
     pub fn hold(&mut self, u: Velocity, until: Nanos, grid: Nanos, samples: &mut Vec<PoseSample>) {
         if until <= self.t {
