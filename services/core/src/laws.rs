@@ -16,6 +16,31 @@ pub struct ReferenceState {
     pub velocity: Velocity,
 }
 
+/// A reference state with its heading's sine and cosine, which the prediction scans walk
+/// along the plan's arcs instead of computing them at every look.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReferencePoint {
+    /// The reference state.
+    pub state: ReferenceState,
+    /// `sin θ_r`.
+    pub sin_theta: f64,
+    /// `cos θ_r`.
+    pub cos_theta: f64,
+}
+
+impl ReferencePoint {
+    /// The point of a reference state, computing its heading's sine and cosine.
+    #[inline]
+    pub fn of(state: ReferenceState) -> Self {
+        let (sin_theta, cos_theta) = state.pose.theta.sin_cos();
+        Self {
+            state,
+            sin_theta,
+            cos_theta,
+        }
+    }
+}
+
 /// Polar error coordinates of the robot with respect to a reference (eqs. 2–3).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ErrorCoords {
@@ -161,15 +186,16 @@ pub fn approach_error_rate(e: ErrorCoords, u: Velocity) -> [f64; 2] {
 }
 
 /// Quantities of the tracking law that depend on the geometry only (eqs. 27–28): the desired
-/// velocity vector `u_d = v_r·(cos θ_r, sin θ_r) + K_v2·e`, its heading θ_md and length v_md.
+/// velocity vector `u_d = v_r·(cos θ_r, sin θ_r) + K_v2·e` and its length v_md. Its heading
+/// θ_md (eq. 27) never needs its `atan2`: V and V̇ only use `cos(θ_md − θ_c)` and
+/// `sin(θ_md − θ_c)`, which are `u_d`'s components along and across the robot's heading over
+/// `v_md` ([`TrackingLook`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TrackingGeometry {
     /// Position error vector `e = p_r − p_c`.
     pub e: Vector2<f64>,
     /// Desired velocity vector `u_d`.
     pub u_d: Vector2<f64>,
-    /// Modified desired heading θ_md (eq. 27); equal to θ_c when `u_d = 0`.
-    pub theta_md: f64,
     /// Modified desired linear velocity v_md = |u_d| (eq. 28).
     pub v_md: f64,
 }
@@ -178,22 +204,23 @@ impl TrackingGeometry {
     /// The geometry of `robot` tracking `reference` with gains `g`.
     #[inline]
     pub fn new(g: &TrackingGains, robot: Pose, reference: &ReferenceState) -> Self {
+        Self::with_heading(g, robot, reference, reference.pose.theta.sin_cos())
+    }
+
+    /// [`TrackingGeometry::new`] with the reference heading's `(sin θ_r, cos θ_r)` known.
+    #[inline]
+    fn with_heading(
+        g: &TrackingGains,
+        robot: Pose,
+        reference: &ReferenceState,
+        (sr, cr): (f64, f64),
+    ) -> Self {
         let e = Vector2::new(reference.pose.x - robot.x, reference.pose.y - robot.y);
-        let (sr, cr) = reference.pose.theta.sin_cos();
         let u_d = Vector2::new(cr, sr) * reference.velocity.v + e * g.k_v2;
-        let v_md = u_d.norm();
-        // u_d = 0 only when the robot sits on a stopped reference: θ_md is then undefined and
-        // is taken as the robot's own heading, so that the heading term of V vanishes.
-        let theta_md = if v_md == 0.0 {
-            robot.theta
-        } else {
-            u_d.y.atan2(u_d.x)
-        };
         Self {
             e,
             u_d,
-            theta_md,
-            v_md,
+            v_md: u_d.norm(),
         }
     }
 
@@ -201,11 +228,28 @@ impl TrackingGeometry {
     /// (`v̇_r = 0`: piecewise-constant reference).
     #[inline]
     pub fn theta_md_rate(&self, g: &TrackingGains, robot: Pose, reference: &ReferenceState, v: f64) -> f64 {
+        self.theta_md_rate_with(
+            g,
+            robot.theta.sin_cos(),
+            reference,
+            reference.pose.theta.sin_cos(),
+            v,
+        )
+    }
+
+    /// [`TrackingGeometry::theta_md_rate`] with both headings' `(sin, cos)` known.
+    #[inline]
+    fn theta_md_rate_with(
+        &self,
+        g: &TrackingGains,
+        (sc, cc): (f64, f64),
+        reference: &ReferenceState,
+        (sr, cr): (f64, f64),
+        v: f64,
+    ) -> f64 {
         if self.v_md == 0.0 {
             return 0.0;
         }
-        let (sr, cr) = reference.pose.theta.sin_cos();
-        let (sc, cc) = robot.theta.sin_cos();
         let vr = reference.velocity.v;
         let wr = reference.velocity.w;
         let u_d_rate = Vector2::new(-sr, cr) * (vr * wr)
@@ -217,29 +261,113 @@ impl TrackingGeometry {
 /// The tracking law (eqs. 25–28, with `v_ls = K_v2·d`).
 #[inline]
 pub fn tracking_control(g: &TrackingGains, robot: Pose, reference: &ReferenceState) -> Velocity {
-    let geo = TrackingGeometry::new(g, robot, reference);
+    let (sr, cr) = reference.pose.theta.sin_cos();
+    let geo = TrackingGeometry::with_heading(g, robot, reference, (sr, cr));
     let (sc, cc) = robot.theta.sin_cos();
     let vr = reference.velocity.v;
-    let (sr, cr) = reference.pose.theta.sin_cos();
     // Components of u_d along and across the robot's heading:
     // along = K_v2 d cos α + v_r cos e_θ (eq. 25), across = K_v2 d sin α + v_r sin e_θ.
     let heading = Vector2::new(cc, sc);
     let v = geo.u_d.dot(&heading);
     let d_sin_alpha = cc * geo.e.y - sc * geo.e.x;
     let across = g.k_v2 * d_sin_alpha + vr * (cc * sr - sc * cr);
-    let w = geo.theta_md_rate(g, robot, reference, v) + geo.v_md * (g.k_w2 * across + d_sin_alpha);
+    let w = geo.theta_md_rate_with(g, (sc, cc), reference, (sr, cr), v)
+        + geo.v_md * (g.k_w2 * across + d_sin_alpha);
     Velocity { v, w }
+}
+
+/// The tracking law's V (eq. 29) and, on demand, its held-input rate, at one point: from the
+/// robot's and the reference's headings' sines and cosines, with no `atan2` and no `sin_cos`
+/// (the prediction scans walk both headings). `cos(θ_md − θ_c) = u_d·h_c / v_md` and
+/// `sin(θ_md − θ_c) = (h_c × u_d) / v_md`, with `h_c = (cos θ_c, sin θ_c)`; where `u_d = 0`
+/// (the robot on a stopped reference) θ_md is the robot's own heading, so the heading term of
+/// V vanishes.
+#[derive(Clone, Copy, Debug)]
+pub struct TrackingLook {
+    geo: TrackingGeometry,
+    robot: (f64, f64),
+    reference: (f64, f64),
+    cos_heading_error: f64,
+    sin_heading_error: f64,
+}
+
+impl TrackingLook {
+    /// The look at `robot` (heading `(sin θ_c, cos θ_c)`) tracking `reference` (heading
+    /// `(sin θ_r, cos θ_r)`).
+    #[inline]
+    pub fn new(
+        g: &TrackingGains,
+        robot: Pose,
+        (sc, cc): (f64, f64),
+        reference: &ReferenceState,
+        (sr, cr): (f64, f64),
+    ) -> Self {
+        let geo = TrackingGeometry::with_heading(g, robot, reference, (sr, cr));
+        let (cos_heading_error, sin_heading_error) = if geo.v_md == 0.0 {
+            (1.0, 0.0)
+        } else {
+            (
+                (geo.u_d.x * cc + geo.u_d.y * sc) / geo.v_md,
+                (cc * geo.u_d.y - sc * geo.u_d.x) / geo.v_md,
+            )
+        };
+        Self {
+            geo,
+            robot: (sc, cc),
+            reference: (sr, cr),
+            cos_heading_error,
+            sin_heading_error,
+        }
+    }
+
+    /// `V = ½d² + 1 − cos(θ_md − θ_c)` (eq. 29).
+    #[inline]
+    pub fn lyapunov(&self) -> f64 {
+        0.5 * self.geo.e.norm_squared() + 1.0 - self.cos_heading_error
+    }
+
+    /// The geometry: the position error `e`, `u_d` and `v_md`.
+    #[inline]
+    pub fn geometry(&self) -> &TrackingGeometry {
+        &self.geo
+    }
+
+    /// `|θ_md − θ_c|` wrapped to `[0, π]`.
+    #[inline]
+    pub fn heading_error_abs(&self) -> f64 {
+        self.sin_heading_error.abs().atan2(self.cos_heading_error)
+    }
+
+    /// V's rate along the motion under a held input `u`:
+    /// `V̇ = e·(v_r h_r − v h_c) + sin(θ_md − θ_c)·(θ̇_md(v) − w)`.
+    #[inline]
+    pub fn rate(&self, g: &TrackingGains, reference: &ReferenceState, u: Velocity) -> f64 {
+        let (sc, cc) = self.robot;
+        let (sr, cr) = self.reference;
+        // d·ḋ = e · (v_r h_r − v h_c), written without α so that it holds at d = 0.
+        let e_rate = Vector2::new(cr, sr) * reference.velocity.v - Vector2::new(cc, sc) * u.v;
+        let theta_md_rate = self
+            .geo
+            .theta_md_rate_with(g, self.robot, reference, self.reference, u.v);
+        self.geo.e.dot(&e_rate) + self.sin_heading_error * (theta_md_rate - u.w)
+    }
 }
 
 /// The tracking Lyapunov function `V = ½d² + 1 − cos(θ_md − θ_c)` (eq. 29).
 #[inline]
 pub fn tracking_lyapunov(g: &TrackingGains, robot: Pose, reference: &ReferenceState) -> f64 {
-    let geo = TrackingGeometry::new(g, robot, reference);
-    0.5 * geo.e.norm_squared() + 1.0 - (geo.theta_md - robot.theta).cos()
+    TrackingLook::new(
+        g,
+        robot,
+        robot.theta.sin_cos(),
+        reference,
+        reference.pose.theta.sin_cos(),
+    )
+    .lyapunov()
 }
 
 /// V and its rate along the motion under a held input `u`, for the tracking law:
-/// `V̇ = v_r d cos(α − e_θ) − v d cos α + sin(θ_md − θ_c)·(θ̇_md(v) − w)`.
+/// `V̇ = v_r d cos(α − e_θ) − v d cos α + sin(θ_md − θ_c)·(θ̇_md(v) − w)` ([`TrackingLook`]).
 #[inline]
 pub fn tracking_lyapunov_and_rate(
     g: &TrackingGains,
@@ -247,16 +375,14 @@ pub fn tracking_lyapunov_and_rate(
     reference: &ReferenceState,
     u: Velocity,
 ) -> (f64, f64) {
-    let geo = TrackingGeometry::new(g, robot, reference);
-    let (sc, cc) = robot.theta.sin_cos();
-    let (sr, cr) = reference.pose.theta.sin_cos();
-    // d·ḋ = e · (v_r h_r − v h_c), written without α so that it holds at d = 0.
-    let e_rate = Vector2::new(cr, sr) * reference.velocity.v - Vector2::new(cc, sc) * u.v;
-    let heading_error = geo.theta_md - robot.theta;
-    let (s_he, c_he) = heading_error.sin_cos();
-    let v_lyap = 0.5 * geo.e.norm_squared() + 1.0 - c_he;
-    let rate = geo.e.dot(&e_rate) + s_he * (geo.theta_md_rate(g, robot, reference, u.v) - u.w);
-    (v_lyap, rate)
+    let look = TrackingLook::new(
+        g,
+        robot,
+        robot.theta.sin_cos(),
+        reference,
+        reference.pose.theta.sin_cos(),
+    );
+    (look.lyapunov(), look.rate(g, reference, u))
 }
 
 /// The tracking law's closed-loop Lyapunov rate, eq. (30):

@@ -2,7 +2,7 @@
 
 use crate::plan::Plan;
 use crate::plant::PoseSample;
-use crate::supervisor::{Phase, PhaseContext};
+use crate::supervisor::{ExactReference, Phase, PhaseContext};
 use serde::{Deserialize, Serialize};
 
 /// Running sums of `d²` on the metric grid.
@@ -48,8 +48,9 @@ impl DistanceMetrics {
     /// Adds the ground-truth samples of one inter-update interval, during which the phase
     /// context `ctx` was active; `d` is measured to the reference of that phase.
     pub fn add_interval(&mut self, plan: &Plan, ctx: PhaseContext, samples: &[PoseSample]) {
+        let mut reference = ExactReference::new(plan, ctx);
         for s in samples {
-            let r = ctx.reference(plan, s.t).pose;
+            let r = reference.at(s.t).pose;
             let d = crate::kinematics::distance(r, s.pose);
             self.total.add(d);
             self.last = Some(d);

@@ -1,12 +1,13 @@
 //! The controller's logic: the approach/tracking supervisor of Section 6 around the two laws.
 
-use crate::kinematics::{ArcPoint, Pose, Velocity};
+use crate::kinematics::{ArcPoint, ArcWalk, Pose, Velocity};
 use crate::laws::{
     approach_control, approach_lyapunov, approach_lyapunov_rate, error_coords, error_coords_with_heading,
-    tracking_control, tracking_lyapunov_and_rate, ApproachGains, ErrorCoords, ReferenceState, TrackingGains,
+    tracking_control, tracking_lyapunov_and_rate, ApproachGains, ErrorCoords, ReferencePoint, ReferenceState,
+    TrackingGains, TrackingLook,
 };
 use crate::plan::Plan;
-use crate::time::Nanos;
+use crate::time::{to_seconds, Nanos};
 use serde::{Deserialize, Serialize};
 
 /// Which laws a run uses.
@@ -141,6 +142,170 @@ impl PhaseContext {
     }
 }
 
+/// The reference of a phase at any instants, bit for bit as [`PhaseContext::reference`]
+/// gives it, keeping the current piece's start and its heading's sine and cosine between
+/// calls: one `sin_cos` per instant instead of two, and the same value whatever instants
+/// came before (the metric grid is recorded in differently cut intervals by the simulator
+/// and by the monitor, and must give the same sums).
+pub struct ExactReference<'a> {
+    plan: &'a Plan,
+    ctx: PhaseContext,
+    /// The piece last used: `[start, end)` in reference time, its start state and heading.
+    piece: Option<(Nanos, Nanos, ReferenceState, (f64, f64))>,
+}
+
+impl<'a> ExactReference<'a> {
+    /// `ctx`'s reference along `plan`.
+    pub fn new(plan: &'a Plan, ctx: PhaseContext) -> Self {
+        Self {
+            plan,
+            ctx,
+            piece: None,
+        }
+    }
+
+    /// The reference at run time `t`.
+    #[inline]
+    pub fn at(&mut self, t: Nanos) -> ReferenceState {
+        if self.ctx.phase == Phase::Approaching {
+            return self.ctx.reference(self.plan, t);
+        }
+        let local = t - self.ctx.reference_epoch;
+        let piece = match self.piece {
+            Some(p) if p.0 <= local && local < p.1 => p,
+            _ => {
+                let (start, state) = self.plan.piece_at(local);
+                // Before the plan and after it the reference is at rest: exact as it is.
+                if state.velocity == Velocity::ZERO || start == Nanos::MIN {
+                    return self.ctx.reference(self.plan, t);
+                }
+                let end = self.plan.next_boundary_after(local).unwrap_or(Nanos::MAX);
+                let p = (start, end, state, state.pose.theta.sin_cos());
+                self.piece = Some(p);
+                p
+            }
+        };
+        let (start, _, state, (sin0, cos0)) = piece;
+        ReferenceState {
+            pose: crate::kinematics::arc_with_heading(
+                state.pose,
+                sin0,
+                cos0,
+                state.velocity,
+                to_seconds(local - start),
+            ),
+            velocity: state.velocity,
+        }
+    }
+}
+
+/// The reference of a phase at a sequence of instants, walked along the plan's arcs
+/// ([`ArcWalk`]) wherever the instants are evenly spaced inside one piece of the plan: no
+/// `sin_cos` per instant. The first instant of a piece, a change of spacing and a piece
+/// boundary start over from the exact reference ([`PhaseContext::reference`]). The walk stays
+/// within ~1e-12 m of the exact arc (it re-synchronises every [`ArcWalk::RESYNC`] points).
+pub struct ReferenceWalk<'a> {
+    plan: &'a Plan,
+    ctx: PhaseContext,
+    /// The piece the last instant fell in: where it ends (run time) and how it moves.
+    piece_end: Nanos,
+    piece: Piece,
+    /// The last instant asked.
+    last: Option<Nanos>,
+}
+
+enum Piece {
+    /// The reference stands still (approaching, a piece at rest, before or after the plan).
+    Fixed(ReferencePoint),
+    /// A moving piece starting at run time `start` in `state`.
+    Moving {
+        start: Nanos,
+        state: ReferenceState,
+        /// The walk and its spacing (ns), from the piece's second instant on.
+        walk: Option<(Nanos, ArcWalk)>,
+    },
+}
+
+impl<'a> ReferenceWalk<'a> {
+    /// A walk of `ctx`'s reference along `plan`.
+    pub fn new(plan: &'a Plan, ctx: PhaseContext) -> Self {
+        Self {
+            plan,
+            ctx,
+            piece_end: Nanos::MIN,
+            piece: Piece::Fixed(ReferencePoint::of(ctx.reference(plan, 0))),
+            last: None,
+        }
+    }
+
+    /// The reference at run time `t`.
+    #[inline]
+    pub fn at(&mut self, t: Nanos) -> ReferencePoint {
+        let previous = self.last.replace(t);
+        let onward = previous.is_some_and(|l| l < t) && t < self.piece_end;
+        if !onward {
+            self.enter_piece(t);
+        }
+        let step = previous.filter(|_| onward).map(|l| t - l);
+        match &mut self.piece {
+            Piece::Fixed(point) => *point,
+            Piece::Moving { start, state, walk } => {
+                let tau = to_seconds(t - *start);
+                let point = match (walk.as_mut(), step) {
+                    (Some((h, w)), Some(s)) if *h == s => {
+                        w.advance_to(tau);
+                        w.point()
+                    }
+                    // The second instant of the piece, or a new spacing: a walk from here.
+                    (_, Some(s)) => {
+                        let (sin0, cos0) = state.pose.theta.sin_cos();
+                        let w = ArcWalk::new(state.pose, sin0, cos0, state.velocity, tau, to_seconds(s));
+                        walk.insert((s, w)).1.point()
+                    }
+                    // The first instant of the piece: exact.
+                    (_, None) => return ReferencePoint::of(self.ctx.reference(self.plan, t)),
+                };
+                ReferencePoint {
+                    state: ReferenceState {
+                        pose: point.pose,
+                        velocity: state.velocity,
+                    },
+                    sin_theta: point.sin_theta,
+                    cos_theta: point.cos_theta,
+                }
+            }
+        }
+    }
+
+    /// Starts over in the piece containing `t`.
+    fn enter_piece(&mut self, t: Nanos) {
+        match self.ctx.phase {
+            Phase::Approaching => {
+                self.piece = Piece::Fixed(ReferencePoint::of(self.ctx.reference(self.plan, t)));
+                self.piece_end = Nanos::MAX;
+            }
+            Phase::Tracking => {
+                let epoch = self.ctx.reference_epoch;
+                let local = t - epoch;
+                self.piece_end = self
+                    .plan
+                    .next_boundary_after(local)
+                    .map_or(Nanos::MAX, |b| b.saturating_add(epoch));
+                let (t0, state) = self.plan.piece_at(local);
+                self.piece = if state.velocity == Velocity::ZERO {
+                    Piece::Fixed(ReferencePoint::of(self.ctx.reference(self.plan, t)))
+                } else {
+                    Piece::Moving {
+                        start: t0 + epoch,
+                        state,
+                        walk: None,
+                    }
+                };
+            }
+        }
+    }
+}
+
 /// V and its held-input rate for `robot` under `u` in `ctx` at run time `t`.
 #[inline]
 pub fn lyapunov_and_rate(
@@ -176,26 +341,42 @@ pub fn lyapunov_and_rate_at(
     }
 }
 
-/// [`lyapunov_and_rate_at`] for a point of a walked arc, whose heading's sine and cosine
-/// are known (the prediction scans).
+/// [`lyapunov_and_rate_at`] for a point of a walked arc and a walked reference, whose
+/// headings' sines and cosines are known (the prediction scans): no `sin_cos` and, while
+/// tracking, no `atan2` ([`TrackingLook`]).
 #[inline]
 pub fn lyapunov_and_rate_at_point(
     cfg: &ControllerConfig,
     phase: Phase,
     robot: ArcPoint,
-    reference: &ReferenceState,
+    reference: &ReferencePoint,
     u: Velocity,
 ) -> (f64, f64) {
     match phase {
         Phase::Approaching => {
-            let e = approach_error_at_point(cfg, robot, reference);
+            let e = approach_error_at_point(cfg, robot, &reference.state);
             (
                 approach_lyapunov(&cfg.approach, e),
                 approach_lyapunov_rate(&cfg.approach, e, u),
             )
         }
-        Phase::Tracking => tracking_lyapunov_and_rate(&cfg.tracking, robot.pose, reference, u),
+        Phase::Tracking => {
+            let look = tracking_look(cfg, robot, reference);
+            (look.lyapunov(), look.rate(&cfg.tracking, &reference.state, u))
+        }
     }
+}
+
+/// The tracking law's V and V̇ at a walked point ([`TrackingLook`]).
+#[inline]
+pub fn tracking_look(cfg: &ControllerConfig, robot: ArcPoint, reference: &ReferencePoint) -> TrackingLook {
+    TrackingLook::new(
+        &cfg.tracking,
+        robot.pose,
+        (robot.sin_theta, robot.cos_theta),
+        &reference.state,
+        (reference.sin_theta, reference.cos_theta),
+    )
 }
 
 /// The approach error coordinates of a point of a walked arc.
@@ -419,6 +600,61 @@ mod tests {
         assert!(s > 1.0 && (free.u.w / capped.u.w - s).abs() < 1e-9 * s);
         assert!(capped.lyapunov_rate < 0.0);
         assert!((free.lyapunov_rate / capped.lyapunov_rate - s).abs() < 1e-9 * s);
+    }
+
+    fn pieces() -> Plan {
+        let segment = |ms: i64, v: f64, w: f64| crate::plan::Segment {
+            duration: ms * 1_000_000,
+            velocity: Velocity::new(v, w),
+        };
+        Plan::new(
+            Pose::new(1.0, -1.0, 3.0),
+            vec![
+                segment(1_500, 0.3, 0.9),
+                segment(700, 0.0, 0.0),
+                segment(2_000, 0.4, -1.1),
+            ],
+        )
+    }
+
+    #[test]
+    fn the_exact_reference_is_the_phases_reference_bit_for_bit_in_any_order() {
+        let plan = pieces();
+        let ctx = PhaseContext {
+            phase: Phase::Tracking,
+            reference_epoch: 250_000_000,
+        };
+        let mut exact = ExactReference::new(&plan, ctx);
+        // Forwards, backwards, across pieces, before and after the plan.
+        let mut instants: Vec<Nanos> = (0..6_000).map(|i| i * 1_000_000 + 333).collect();
+        instants.extend([4_000_000_000, 10, 2_000_000_007, -5, 9_999_999_999, 1_750_000_000]);
+        for t in instants {
+            assert_eq!(exact.at(t), ctx.reference(&plan, t), "at {t}");
+        }
+    }
+
+    #[test]
+    fn the_walked_reference_stays_on_the_exact_one() {
+        let plan = pieces();
+        let ctx = PhaseContext {
+            phase: Phase::Tracking,
+            reference_epoch: 250_000_000,
+        };
+        let mut walk = ReferenceWalk::new(&plan, ctx);
+        // Evenly spaced, with a change of spacing and a jump back.
+        let mut instants: Vec<Nanos> = (0..5_000).map(|i| i * 1_000_000).collect();
+        instants.extend((0..300).map(|i| 5_000_000_000 + i * 3_000_000));
+        instants.extend((0..100).map(|i| 1_000_000_000 + i * 1_000_000));
+        for t in instants {
+            let w = walk.at(t);
+            let e = ReferencePoint::of(ctx.reference(&plan, t));
+            assert_eq!(w.state.velocity, e.state.velocity, "at {t}");
+            let (dx, dy) = (w.state.pose.x - e.state.pose.x, w.state.pose.y - e.state.pose.y);
+            assert!((dx * dx + dy * dy).sqrt() < 1e-9, "at {t}: {w:?} vs {e:?}");
+            assert!((w.sin_theta - e.sin_theta).abs() < 1e-9 && (w.cos_theta - e.cos_theta).abs() < 1e-9);
+            let dth = crate::kinematics::wrap_angle(w.state.pose.theta - e.state.pose.theta);
+            assert!(dth.abs() < 1e-9, "at {t}");
+        }
     }
 
     #[test]

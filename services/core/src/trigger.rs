@@ -11,13 +11,13 @@
 use crate::kinematics::{arc_with_heading, distance, wrap_angle, ArcPoint, ArcWalk, Pose, Velocity};
 use crate::laws::{
     approach_control, approach_error_rate, approach_lyapunov, approach_lyapunov_rate, bearing, error_coords,
-    tracking_error_rate, ErrorCoords,
+    tracking_error_rate, ErrorCoords, ReferencePoint,
 };
 use crate::plan::Plan;
 use crate::realism::ServoModel;
 use crate::supervisor::{
-    approach_error_at_point, control_law, lyapunov_and_rate_at, lyapunov_and_rate_at_point, ControllerConfig,
-    Mode, Phase, PhaseContext,
+    approach_error_at_point, control_law, lyapunov_and_rate_at, lyapunov_and_rate_at_point, tracking_look,
+    ControllerConfig, Mode, Phase, PhaseContext, ReferenceWalk,
 };
 use crate::time::{to_seconds, Nanos};
 use serde::{Deserialize, Serialize};
@@ -237,6 +237,11 @@ pub trait Trajectory {
         let _ = v_end;
         0.0
     }
+    /// The robot's velocity when it is the same along the whole motion (an exact arc), on
+    /// which the scan may skip ahead (see [`QuietSkip`]); `None` otherwise.
+    fn constant_velocity(&self) -> Option<Velocity> {
+        None
+    }
 }
 
 /// The paper's model: the robot holds `u` on an exact arc (Remark 3).
@@ -305,6 +310,10 @@ impl Trajectory for ArcTrajectory {
 
     fn still(&self) -> bool {
         self.u == Velocity::ZERO
+    }
+
+    fn constant_velocity(&self) -> Option<Velocity> {
+        Some(self.u)
     }
 }
 
@@ -414,11 +423,10 @@ impl Trajectory for ServoTrajectory {
     }
 }
 
-/// What a rule's condition knows besides the instant: the controller, the plan, the phase,
-/// the command held and V at the update.
+/// What a rule's condition knows besides the point and the reference there: the controller,
+/// the phase, the command held and V at the update.
 struct Context<'a> {
     cfg: &'a ControllerConfig,
-    plan: &'a Plan,
     ctx: PhaseContext,
     u: Velocity,
     /// V at the update (for the rules whose level depends on it).
@@ -519,6 +527,14 @@ impl Condition {
         }
     }
 
+    /// The level V must reach for the condition to hold (the Lyapunov family), if any.
+    fn level(&self) -> Option<f64> {
+        match *self {
+            Condition::Error { .. } => None,
+            _ => Some(self.v0()),
+        }
+    }
+
     fn v0(&self) -> f64 {
         match *self {
             Condition::Lyapunov { v0 }
@@ -529,32 +545,35 @@ impl Condition {
         }
     }
 
+    /// The condition at a point of the predicted motion, the reference being `reference`
+    /// there (walked along the plan in a scan, exact elsewhere).
     #[inline]
-    fn holds(&self, m: &Context, t: Nanos, robot: ArcPoint) -> bool {
-        let reference = m.ctx.reference(m.plan, t);
+    fn holds(&self, m: &Context, robot: ArcPoint, reference: &ReferencePoint) -> bool {
         let u = m.u;
-        let v_and_rate = || lyapunov_and_rate_at_point(m.cfg, m.ctx.phase, robot, &reference, u);
+        let state = &reference.state;
+        let v_and_rate = || lyapunov_and_rate_at_point(m.cfg, m.ctx.phase, robot, reference, u);
         let law_rate = || {
-            let k = control_law(m.cfg, m.ctx.phase, robot.pose, &reference);
-            lyapunov_and_rate_at_point(m.cfg, m.ctx.phase, robot, &reference, k).1
+            let k = control_law(m.cfg, m.ctx.phase, robot.pose, state);
+            lyapunov_and_rate_at_point(m.cfg, m.ctx.phase, robot, reference, k).1
         };
-        let settled = || stopped_reference_reached(m.ctx.phase, &reference, robot.pose, self.v0());
+        let settled = || stopped_reference_reached(m.ctx.phase, state, robot.pose, self.v0());
         match *self {
             Condition::Lyapunov { v0 } => match m.ctx.phase {
-                Phase::Approaching => approach_lyapunov_rule(m.cfg, robot, &reference, u, v0),
+                Phase::Approaching => approach_lyapunov_rule(m.cfg, robot, state, u, v0),
                 Phase::Tracking => {
-                    let (v, rate) = v_and_rate();
-                    rate >= 0.0 && v >= v0
+                    // V first: its rate (θ̇_md) is only needed where V has reached V0.
+                    let look = tracking_look(m.cfg, robot, reference);
+                    look.lyapunov() >= v0 && look.rate(&m.cfg.tracking, state, u) >= 0.0
                 }
             },
             Condition::Error { threshold } => match m.ctx.phase {
                 // The bounded evaluation assumes the paper's unsaturated approach law.
                 Phase::Approaching if m.cfg.command_limits.is_none() => {
-                    approach_error_rule(m.cfg, robot, &reference, u, threshold)
+                    approach_error_rule(m.cfg, robot, state, u, threshold)
                 }
                 _ => {
-                    let k = control_law(m.cfg, m.ctx.phase, robot.pose, &reference);
-                    measurement_error_norm(m.cfg, m.ctx.phase, robot.pose, &reference, u, k) > threshold
+                    let k = control_law(m.cfg, m.ctx.phase, robot.pose, state);
+                    measurement_error_norm(m.cfg, m.ctx.phase, robot.pose, state, u, k) > threshold
                 }
             },
             Condition::Decay { sigma, v0 } => {
@@ -842,7 +861,7 @@ pub fn predict_along<T: Trajectory>(
             reason: TriggerReason::Period,
         },
         rule => match Condition::of(rule) {
-            Some(condition) => self_triggered(settings, cfg, plan, ctx, t_k, u, condition, motion),
+            Some(condition) => self_triggered(settings, cfg, plan, ctx, t_k, u, condition, motion, true),
             None => unreachable!("every rule but the periodic ones has a condition"),
         },
     };
@@ -915,21 +934,16 @@ fn self_triggered<T: Trajectory>(
     u: Velocity,
     condition: Condition,
     motion: &mut T,
+    skip_ahead: bool,
 ) -> Prediction {
     let start = motion.at(t_k);
     let v_k = if condition.needs_v_k() {
-        let reference = ctx.reference(plan, t_k);
+        let reference = ReferencePoint::of(ctx.reference(plan, t_k));
         lyapunov_and_rate_at_point(cfg, ctx.phase, start, &reference, u).0
     } else {
         0.0
     };
-    let context = Context {
-        cfg,
-        plan,
-        ctx,
-        u,
-        v_k,
-    };
+    let context = Context { cfg, ctx, u, v_k };
     // The arrival update applies while approaching, only if the robot starts outside. A
     // robot that cannot change speed at once gets it where it still has room to slow from
     // the held command's speed to the approach law's at the arrival distance (facing the
@@ -948,20 +962,31 @@ fn self_triggered<T: Trajectory>(
         }
         Phase::Tracking => None,
     };
-    let fires_at = |t: Nanos, robot: ArcPoint| -> Option<TriggerReason> {
+    let fires_with = |robot: ArcPoint, reference: &ReferencePoint| -> Option<TriggerReason> {
         if let Some((target, limit)) = arrival {
             if distance(target, robot.pose) < limit {
                 return Some(TriggerReason::Arrival);
             }
         }
-        condition.holds(&context, t, robot).then_some(TriggerReason::Rule)
+        condition
+            .holds(&context, robot, reference)
+            .then_some(TriggerReason::Rule)
     };
+    // Off the scan's instants (piece ends, bisection) the reference is evaluated exactly.
+    let fires_at = |t: Nanos, robot: ArcPoint| fires_with(robot, &ReferencePoint::of(ctx.reference(plan, t)));
     // The search never needs to look past the latest instant the guards would allow.
     let end = match settings.max_interval {
         Some(max) => settings.horizon.min(t_k + max),
         None => settings.horizon,
     };
     let robot_still = motion.still();
+    let mut reference = ReferenceWalk::new(plan, ctx);
+    // While tracking, the Lyapunov family's rules cannot fire while V is below V0: the scan
+    // skips what a bound on V̇ proves to stay below it.
+    let mut skip = match (ctx.phase, condition.level(), motion.constant_velocity()) {
+        (Phase::Tracking, Some(v0), Some(velocity)) if skip_ahead => Some(QuietSkip::new(v0, velocity)),
+        _ => None,
+    };
     let mut lo = t_k;
     while lo < end {
         // Scan piece by piece of the plan so that no bracket straddles a change of reference
@@ -983,17 +1008,19 @@ fn self_triggered<T: Trajectory>(
         } else {
             settings.scan_step
         };
-        // The scan's instants lo + k·step are walked along the motion; a last, shorter step
-        // to the end of the piece and the bisection use the exact motion.
+        // The scan's instants lo + k·step are walked along the motion and the reference; a
+        // last, shorter step to the end of the piece and the bisection use the exact motion
+        // and the exact reference.
         motion.restart();
         while lo < piece_end {
             let hi = lo + step;
-            let reason = if hi <= piece_end {
+            let (reason, look) = if hi <= piece_end {
                 let robot = motion.scan(hi, step);
-                fires_at(hi, robot)
+                let at = reference.at(hi);
+                (fires_with(robot, &at), Some((robot, at)))
             } else {
                 let robot = motion.at(piece_end);
-                fires_at(piece_end, robot)
+                (fires_at(piece_end, robot), None)
             };
             let hi = hi.min(piece_end);
             if let Some(reason) = reason {
@@ -1006,6 +1033,13 @@ fn self_triggered<T: Trajectory>(
                 return Prediction { next: t, reason };
             }
             lo = hi;
+            if let (Some(quiet), Some((robot, at))) = (skip.as_mut(), look) {
+                let jump = quiet.jump(cfg, robot, &at, step, piece_end - hi);
+                if jump > 0 {
+                    lo = (hi + jump).min(piece_end);
+                    motion.restart();
+                }
+            }
         }
     }
     Prediction {
@@ -1015,6 +1049,120 @@ fn self_triggered<T: Trajectory>(
         } else {
             TriggerReason::Heartbeat
         },
+    }
+}
+
+/// Skipping ahead in a tracking scan where V provably stays below V0, so that a
+/// prediction's cost follows how close V comes to V0 rather than the interval's length.
+///
+/// Along an arc at `(v, w)` and a reference on one piece (`v_r, w_r` constant), with
+/// `ė = v_r h_r − v h_c` and `ë = v_r w_r n_r − v w n_c`: over a window `τ ≤ τ₁`,
+/// `|ė| ≤ min(|ė₀| + jτ₁, |v_r| + |v|) = s` with `j = |v_r w_r| + |v w|`, so `|e| ≤ |e₀| + sτ`;
+/// `|u̇_d| ≤ |v_r w_r| + K_v2 s = a`, and with `τ₁ ≤ |u_d₀|/(2a)` `|u_d| ≥ |u_d₀|/2`, so the
+/// heading error `θ_md − θ_c` moves at most `b = 2a/|u_d₀| + |w|`. With `1 − cos x ≤ x²/2`,
+/// `V(τ) ≤ ½(|e₀| + sτ)² + ½(|θ_md − θ_c|₀ + bτ)²`: no instant before that reaches V0 can
+/// fire. V jumps where the reference's velocity does (θ_md depends on `v_r`), so a skip
+/// never passes a piece's last look. The skipped points would have been looked at and found
+/// not to fire, and the scan resumes on the same grid, so the prediction is the full scan's
+/// (tested against it).
+struct QuietSkip {
+    v0: f64,
+    velocity: Velocity,
+    /// Looks to make before the next attempt, and the wait after a failed one.
+    countdown: u32,
+    backoff: u32,
+}
+
+impl QuietSkip {
+    /// The longest wait between two attempts (looks).
+    const MAX_BACKOFF: u32 = 32;
+    /// The longest window one bound covers (s).
+    const WINDOW_S: f64 = 1.0;
+
+    fn new(v0: f64, velocity: Velocity) -> Self {
+        Self {
+            v0,
+            velocity,
+            countdown: 0,
+            backoff: 1,
+        }
+    }
+
+    /// How far (ns, a multiple of `step`) the scan may skip after the look at `robot`, `room`
+    /// before the end of the piece: 0 for none.
+    fn jump(
+        &mut self,
+        cfg: &ControllerConfig,
+        robot: ArcPoint,
+        reference: &ReferencePoint,
+        step: Nanos,
+        room: Nanos,
+    ) -> Nanos {
+        if self.countdown > 0 {
+            self.countdown -= 1;
+            return 0;
+        }
+        // The piece's last look (at its end) is always made.
+        let most = room - step;
+        let quiet = if most >= 2 * step {
+            self.quiet_for(cfg, robot, reference, to_seconds(most))
+        } else {
+            0.0
+        };
+        let steps = (quiet / to_seconds(step)).floor();
+        if steps >= 2.0 {
+            self.backoff = 1;
+            (steps as Nanos).saturating_mul(step).min(most)
+        } else {
+            self.countdown = self.backoff;
+            self.backoff = (self.backoff * 2).min(Self::MAX_BACKOFF);
+            0
+        }
+    }
+
+    /// A duration (s, at most `limit`) over which V stays below V0 from this point on, or 0.
+    fn quiet_for(
+        &self,
+        cfg: &ControllerConfig,
+        robot: ArcPoint,
+        reference: &ReferencePoint,
+        limit: f64,
+    ) -> f64 {
+        let look = tracking_look(cfg, robot, reference);
+        // Far above the rounding of V's own evaluation.
+        let level = self.v0 * (1.0 - 1e-9) - 1e-12;
+        let geo = look.geometry();
+        let (e0, u_d0, he0) = (geo.e.norm(), geo.v_md, look.heading_error_abs());
+        let c = e0 * e0 + he0 * he0 - 2.0 * level;
+        if !(c < 0.0 && u_d0 > 0.0) {
+            return 0.0;
+        }
+        let (r, u) = (reference.state.velocity, self.velocity);
+        let e_rate0 = (r.v * reference.cos_theta - u.v * robot.cos_theta)
+            .hypot(r.v * reference.sin_theta - u.v * robot.sin_theta);
+        let window = limit.min(Self::WINDOW_S);
+        let jerk = (r.v * r.w).abs() + (u.v * u.w).abs();
+        let s = (e_rate0 + jerk * window).min(r.v.abs() + u.v.abs());
+        let a = (r.v * r.w).abs() + cfg.tracking.k_v2 * s;
+        let window = if a > 0.0 {
+            window.min(0.5 * u_d0 / a)
+        } else {
+            window
+        };
+        let b = 2.0 * a / u_d0 + u.w.abs();
+        // The positive root of ½[(e₀ + sτ)² + (h₀ + bτ)²] = level.
+        let qa = s * s + b * b;
+        let qb = 2.0 * (e0 * s + he0 * b);
+        let tau = if qa > 0.0 {
+            (-qb + (qb * qb - 4.0 * qa * c).sqrt()) / (2.0 * qa)
+        } else {
+            window
+        };
+        if tau.is_finite() {
+            tau.clamp(0.0, window)
+        } else {
+            0.0
+        }
     }
 }
 
@@ -1606,12 +1754,85 @@ mod tests {
             let robot = Pose::new(x, y, th);
             let u = Velocity::new(v, w);
             let cond = Condition::of(new_rule(kind, a, b, v0)).unwrap();
-            let m = Context { cfg: &cfg, plan: &plan, ctx, u, v_k };
+            let m = Context { cfg: &cfg, ctx, u, v_k };
             proptest::prop_assert_eq!(
-                cond.holds(&m, 2 * NANOS_PER_SECOND, ArcPoint::of(robot)),
+                cond.holds(&m, ArcPoint::of(robot), &ReferencePoint::of(ctx.reference(&plan, 2 * NANOS_PER_SECOND))),
                 cond.holds_plain(&cfg, &plan, ctx, v_k, 2 * NANOS_PER_SECOND, robot, u)
             );
         }
+    }
+
+    /// A plan of several pieces (turns both ways, a stop, a straight), for the scans that
+    /// cross piece boundaries.
+    fn pieces() -> Plan {
+        let segment = |seconds: i64, v: f64, w: f64| crate::plan::Segment {
+            duration: seconds * NANOS_PER_SECOND,
+            velocity: Velocity::new(v, w),
+        };
+        Plan::new(
+            Pose::new(0.0, 0.0, 0.3),
+            vec![
+                segment(3, 0.3, 0.2),
+                segment(2, 0.3, -0.4),
+                segment(1, 0.0, 0.0),
+                segment(4, 0.25, 0.0),
+            ],
+        )
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(192))]
+
+        /// Skipping ahead where V provably stays below V0 predicts exactly what the full scan
+        /// predicts, for the Lyapunov rule and the rules built on it, across piece boundaries.
+        #[test]
+        fn skipping_ahead_predicts_what_the_full_scan_predicts(
+            kind in 0u8..4, a in 0.0..0.95f64, b in 0.0..0.05f64, v0 in 0.001..0.05f64,
+            x in -1.0..1.0f64, y in -1.0..1.0f64, th in -PI..PI,
+            dv in -0.3..0.3f64, dw in -0.5..0.5f64, t_k_ms in 0i64..9_000,
+        ) {
+            let cfg = controller(Mode::Track);
+            let plan = pieces();
+            let ctx = PhaseContext { phase: Phase::Tracking, reference_epoch: 0 };
+            let t_k = t_k_ms * 1_000_000;
+            let reference = ctx.reference(&plan, t_k);
+            let start = Pose::new(reference.pose.x + x, reference.pose.y + y, th);
+            let k = control_law(&cfg, ctx.phase, start, &reference);
+            let u = Velocity::new(k.v + dv, k.w + dw);
+            let rule = if kind == 3 { Rule::Lyapunov { v0 } } else { new_rule(kind, a, b, v0) };
+            let mut s = settings(rule);
+            s.horizon = 12 * NANOS_PER_SECOND;
+            let condition = Condition::of(rule).unwrap();
+            let predict = |skip: bool| {
+                let mut motion = ArcTrajectory::new(t_k, start, u);
+                self_triggered(&s, &cfg, &plan, ctx, t_k, u, condition, &mut motion, skip)
+            };
+            proptest::prop_assert_eq!(predict(true), predict(false));
+        }
+    }
+
+    #[test]
+    fn a_robot_near_its_reference_is_quiet_for_a_long_time() {
+        // On the reference with the law's command, V ≈ 0: the bound proves V below V0 = 0.01
+        // for well over the 1 ms scan step; at V0 itself, not at all.
+        let cfg = controller(Mode::Track);
+        let plan = one_arc(0.3, 0.1);
+        let ctx = PhaseContext {
+            phase: Phase::Tracking,
+            reference_epoch: 0,
+        };
+        let reference = ReferencePoint::of(ctx.reference(&plan, 0));
+        let robot = ArcPoint::of(Pose::new(
+            reference.state.pose.x + 0.01,
+            reference.state.pose.y,
+            0.3,
+        ));
+        let u = control_law(&cfg, ctx.phase, robot.pose, &reference.state);
+        let quiet = QuietSkip::new(0.01, u).quiet_for(&cfg, robot, &reference, 10.0);
+        assert!(quiet > 0.05, "{quiet}");
+        let v = tracking_look(&cfg, robot, &reference).lyapunov();
+        let at_level = QuietSkip::new(v, u).quiet_for(&cfg, robot, &reference, 10.0);
+        assert_eq!(at_level, 0.0);
     }
 
     #[test]
