@@ -5,8 +5,8 @@
 //!    wall time per run, median and min of `STC_BENCH_RUNS` (default 5) each.
 //! 2. Per update on the wall clock (`paper-experiment --clock wall --speed 4`, split): the
 //!    link's round trip (measurement sent → its command received, robot clock), uplink and
-//!    downlink delay p50 / p99 / max from the centre's link.json; against the one-host run's
-//!    lateness figures.
+//!    downlink delay p50 / p99 / max from the `link` section of the centre's summary.json;
+//!    against the one-host run's lateness figures.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -117,8 +117,9 @@ fn main() {
 
     let wall = ["--preset", "paper-experiment", "--clock", "wall", "--speed", "4"];
     let (_, out) = split(dir.path(), &wall);
-    let link: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("link.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let link = &summary["link"];
     let us = |v: &serde_json::Value| {
         v.as_f64()
             .map_or("-".to_string(), |s| format!("{:.1} µs", s * 1e6))
@@ -128,7 +129,7 @@ fn main() {
         let s = &link[key];
         println!(
             "  {key:<15} n {:>5}   p50 {:>10}   p99 {:>10}   max {:>10}",
-            s["count"],
+            s["updates"],
             us(&s["p50_s"]),
             us(&s["p99_s"]),
             us(&s["max_s"])

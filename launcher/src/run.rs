@@ -532,8 +532,10 @@ fn supervise(
         if wake.is_terminate() {
             tracing::warn!("interrupted: stopping every service");
             stop(&mut control, &group);
+            let kept = complete_summary(out, "interrupted (SIGINT or SIGTERM)");
             return Err(anyhow!(
-                "interrupted; services stopped, trace finalised in {}",
+                "interrupted; services stopped, trace{} finalised in {}",
+                if kept { " and summary" } else { "" },
                 out.display()
             ));
         }
@@ -643,7 +645,7 @@ fn supervise(
             // The centre keeps what was recorded: the monitor finishes the trace and summary
             // on Stop.
             let _ = stop(&mut control, &group);
-            let kept = out.join("summary.json").exists();
+            let kept = complete_summary(out, &reason);
             let reason = format!(
                 "{reason}; every other service was stopped{}",
                 if kept {
@@ -659,6 +661,7 @@ fn supervise(
             });
         }
         group.stop_all(Duration::from_millis(300));
+        complete_summary(out, &reason);
         if reason.starts_with("the two hosts do not agree") {
             return Err(CommandError::Input(format!("{reason}; every other service was stopped")).into());
         }
@@ -679,6 +682,10 @@ fn supervise(
             bad.describe()
         ));
     }
+    // A split run's summary gets the link's figures the centre's bridge left on its way out.
+    if split.is_some() {
+        stc_tasks::monitor::complete_summary(out, None).context("completing summary.json")?;
+    }
     let text = std::fs::read_to_string(out.join("summary.json")).context("reading summary.json")?;
     let summary = if graph.shape.medium {
         RunSummary::Fleet(serde_json::from_str(&text).context("parsing summary.json")?)
@@ -693,6 +700,15 @@ fn supervise(
         ));
     }
     Ok(Some(summary))
+}
+
+/// Completes the summary of a run that ended early with why (`cause`, unless the bridge
+/// reported the peer's loss); whether the run folder holds a summary.
+fn complete_summary(out: &Path, cause: &str) -> bool {
+    stc_tasks::monitor::complete_summary(out, Some(cause)).unwrap_or_else(|e| {
+        eprintln!("stc run: {e:#}");
+        out.join("summary.json").exists()
+    })
 }
 
 /// Why a process that ended (`exit`) is not restarted, as the run's error; `None` to restart
@@ -759,6 +775,9 @@ pub fn format_run_summary(s: &RunSummary, out: &Path) -> String {
             ));
             let rejected: u64 = f.rejected.values().sum();
             text.push_str(&format!("rejected        {rejected} messages, every process\n"));
+            if let Some(l) = &f.link {
+                text.push_str(&format_link(l));
+            }
             text.push_str(&format!("trace           {}\n", out.join("trace.mcap").display()));
             text
         }
@@ -779,10 +798,10 @@ pub fn format_summary(s: &SystemSummary, out: &Path) -> String {
         c.channel_utilisation * 100.0,
         c.unaccounted_publishes
     ));
-    if let Some(l) = s.lateness {
+    if let Some(l) = &s.lateness {
         text.push_str(&format!(
-            "lateness        p50 {:.6} s   p99 {:.6} s   max {:.6} s   ({} updates, against scheduled instants)\n",
-            l.p50_s, l.p99_s, l.max_s, l.updates
+            "lateness        {} against scheduled instants\n",
+            percentiles(l)
         ));
     }
     let rejected: Vec<String> = s.rejected.iter().map(|(k, v)| format!("{k} {v}")).collect();
@@ -798,6 +817,34 @@ pub fn format_summary(s: &SystemSummary, out: &Path) -> String {
             r.service, r.t_sim_s
         ));
     }
+    if let Some(l) = &s.link {
+        text.push_str(&format_link(l));
+    }
     text.push_str(&format!("trace           {}\n", out.join("trace.mcap").display()));
+    text
+}
+
+/// A per-update duration's p50 / p99 / max and how many updates.
+fn percentiles(s: &stc_tasks::monitor::UpdateStats) -> String {
+    format!(
+        "p50 {:.6} s   p99 {:.6} s   max {:.6} s   ({} updates)",
+        s.p50_s, s.p99_s, s.max_s, s.updates
+    )
+}
+
+/// The link's lines of a split run's summary: each delay's p50 / p99 / max per update.
+fn format_link(l: &stc_tasks::bridge::LinkSummary) -> String {
+    let stats = |s: &Option<stc_tasks::monitor::UpdateStats>| {
+        s.as_ref().map_or("not measured".to_string(), percentiles)
+    };
+    let mut text = format!("link uplink     {}\n", stats(&l.uplink_delay));
+    text.push_str(&format!("link downlink   {}\n", stats(&l.downlink_delay)));
+    text.push_str(&format!("link round trip {}\n", stats(&l.round_trip)));
+    text.push_str(&format!(
+        "link            one-way delays within ± {}, {} frames refused\n",
+        l.offset_uncertainty_s
+            .map_or("-".to_string(), |u| format!("{u:.6} s")),
+        l.refused_frames
+    ));
     text
 }

@@ -19,18 +19,20 @@
 //! When the other host disappears (its liveliness token goes: its process ended, or nothing
 //! was heard for the lease), the bridge ends with an error naming it; the launcher ends the
 //! run. On the centre, the link's clock exchange and the robots' receipts give each update's
-//! one-way delays; they are written to `link.json` (the run's summary stays that of a
-//! single-host run).
+//! one-way delays; the bridge leaves them, when it ends, in a report the launcher folds into
+//! the run's summary.json as its `link` section ([`LinkSummary`]; everything else in the
+//! summary is that of a single-host run).
 
 use std::collections::BTreeMap;
 use std::rc::Rc;
 use std::sync::{mpsc, Arc};
 use std::time::Duration;
 
-use anyhow::{anyhow, bail, Context as _, Result};
+use anyhow::{anyhow, Context as _, Result};
 use ipc_types::iceoryx2::port::listener::Listener;
 use ipc_types::iceoryx2::prelude::*;
 use ipc_types::{Command, RunControl, ServiceId, Status, Svc, TopicId};
+use serde::{Deserialize, Serialize};
 use stc_core::Nanos;
 use stc_link::handshake::{new_incarnation, CentreRun};
 use stc_link::wire::{ClockKind, Kind, Message, Receipt, NO_ROBOT};
@@ -40,6 +42,8 @@ use stc_link::{
 };
 use stc_runtime::graph::Host;
 use stc_runtime::{ClockMode, Context, Input, Msg, Outbox, Task, TaskError};
+
+use crate::monitor::UpdateStats;
 
 /// The key-expression id of the link (`stc/<id>/…`): each host's iceoryx2 name space has its
 /// own run id; the link between them has this one.
@@ -80,13 +84,47 @@ impl Stream {
     }
 }
 
-/// Per-update delays measured at the centre (ns), with the offset's uncertainty.
+/// The file in the run folder in which the centre's bridge leaves its [`LinkSummary`] when it
+/// ends; the launcher folds it into summary.json (`stc_tasks::monitor::complete_summary`).
+pub const LINK_REPORT: &str = "link.json";
+
+/// What the centre's bridge measured of the link over a run: the `link` section of a split
+/// run's summary.json. The delays are of the real transport on the hosts' own clocks (in a sim
+/// run as on the wall clock), one per update, nearest-rank percentiles.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LinkSummary {
+    /// Measurement sent by the robot → received by the centre, from the clock-offset estimate.
+    pub uplink_delay: Option<UpdateStats>,
+    /// Command sent by the centre → received by the robot (its receipt), from the estimate.
+    pub downlink_delay: Option<UpdateStats>,
+    /// Measurement sent → its command received, both on the robot's clock (no offset needed).
+    pub round_trip: Option<UpdateStats>,
+    /// Each one-way delay is true within ± this: the largest half round trip of the offset
+    /// estimates used (s); `None` without a one-way delay.
+    pub offset_uncertainty_s: Option<f64>,
+    /// Frames refused: malformed, of the wrong kind or robot, lost, late or repeated.
+    pub refused_frames: u64,
+    /// Well-formed frames of a kind this side does not relay.
+    pub not_relayed: u64,
+    /// Why the link ended before the run's end: the peer host disappeared.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peer_lost: Option<String>,
+}
+
+/// Per-update delays measured at the centre (ns), with the offset's uncertainty (`None`
+/// before a one-way delay was measured).
 #[derive(Debug, Default, Clone)]
 struct Delays {
     uplink: Vec<i64>,
     downlink: Vec<i64>,
     round_trip: Vec<i64>,
-    uncertainty_ns: i64,
+    uncertainty_ns: Option<i64>,
+}
+
+impl Delays {
+    fn uncertain_by(&mut self, ns: i64) {
+        self.uncertainty_ns = Some(self.uncertainty_ns.map_or(ns, |u| u.max(ns)));
+    }
 }
 
 /// The bridge of one host.
@@ -115,6 +153,8 @@ pub struct BridgeTask {
     refused: u64,
     out_dir: Option<std::path::PathBuf>,
     stopping: bool,
+    /// The other host disappeared before the run's end: why.
+    peer_lost: Option<String>,
     _handshake: Option<stc_link::HandshakeServer>,
 }
 
@@ -259,7 +299,7 @@ impl BridgeTask {
                 let alive = link.declare_alive(&keys.alive_centre())?;
                 let server = link.serve_handshake(&keys, CentreHandshake::new(run))?;
                 eprintln!(
-                    "stc run --role centre: waiting for the robot host on {} (at most {:.0} s)",
+                    "stc run --role centre: waiting for the robot host(s) of robots {robots:?} on {} (at most {:.0} s)",
                     link.endpoint().locator(),
                     timeout.as_secs_f64()
                 );
@@ -334,6 +374,7 @@ impl BridgeTask {
             refused: 0,
             out_dir: ctx.args.out.clone(),
             stopping: false,
+            peer_lost: None,
             _handshake: server,
         })
     }
@@ -368,7 +409,7 @@ impl BridgeTask {
                     if let Some(est) = self.clocks.get(robot as usize).and_then(|c| c.estimate()) {
                         let d = est.one_way_delay(frame.envelope.sent_ns, m.recv_ns);
                         self.delays.uplink.push(d.delay_ns);
-                        self.delays.uncertainty_ns = self.delays.uncertainty_ns.max(d.uncertainty_ns);
+                        self.delays.uncertain_by(d.uncertainty_ns);
                     }
                     out.publish(robot, meas)?;
                 }
@@ -409,17 +450,23 @@ impl BridgeTask {
         }
         // Peer loss after the frames it sent before it went: a Stop that came with its
         // departure is relayed, and ends the run normally.
+        let mut gone = None;
         for watch in &self.peers {
             while let Some(event) = watch.try_recv() {
                 if let PeerEvent::Gone(key) = event {
-                    if !self.stopping {
-                        bail!(
-                            "{} disappeared from the link ({key} gone): the run ends here",
-                            self.peer_name
-                        );
-                    }
+                    gone = gone.or(Some(key));
                 }
             }
+        }
+        if let Some(key) = gone.filter(|_| !self.stopping) {
+            let why = format!("{} disappeared from the link ({key} gone)", self.peer_name);
+            // The runner ends on this error without stopping the task: the link's figures
+            // until now are kept here.
+            self.peer_lost = Some(why.clone());
+            if let Err(e) = self.write_link_report() {
+                tracing::warn!("bridge: {e:#}");
+            }
+            return Err(anyhow!("{why}: the run ends here"));
         }
         // Receipts of commands: the downlink delay and the update's round trip.
         let mut receipts: Vec<(u32, Incoming)> = Vec::new();
@@ -439,7 +486,7 @@ impl BridgeTask {
                         ) {
                             let d = est.one_way_delay_to_peer(sent, r.recv_ns);
                             self.delays.downlink.push(d.delay_ns);
-                            self.delays.uncertainty_ns = self.delays.uncertainty_ns.max(d.uncertainty_ns);
+                            self.delays.uncertain_by(d.uncertainty_ns);
                             // The update's round trip, measurement sent → its command received,
                             // both on the robot's clock: no offset needed.
                             self.delays.round_trip.push(r.recv_ns - up_sent);
@@ -455,40 +502,35 @@ impl BridgeTask {
         Ok(())
     }
 
-    fn write_link_report(&self) -> Result<()> {
-        let Some(dir) = &self.out_dir else { return Ok(()) };
-        if self.host != Host::Centre {
-            return Ok(());
-        }
-        let stats = |v: &[i64]| {
-            let mut v = v.to_vec();
-            v.sort_unstable();
-            let q = |p: f64| {
-                if v.is_empty() {
-                    serde_json::Value::Null
-                } else {
-                    let i = ((v.len() as f64 - 1.0) * p).round() as usize;
-                    serde_json::json!(v[i.min(v.len() - 1)] as f64 * 1e-9)
-                }
-            };
-            serde_json::json!({"count": v.len(), "p50_s": q(0.5), "p99_s": q(0.99), "max_s": q(1.0)})
-        };
+    /// The link's figures so far.
+    fn link_summary(&self) -> LinkSummary {
         let refused_streams: u64 = self
             .streams
             .iter()
             .chain(&self.receipts_in)
             .map(|s| s.rx.stats().refused())
             .sum();
-        let report = serde_json::json!({
-            "uplink_delay": stats(&self.delays.uplink),
-            "downlink_delay": stats(&self.delays.downlink),
-            "round_trip": stats(&self.delays.round_trip),
-            "offset_uncertainty_s": self.delays.uncertainty_ns as f64 * 1e-9,
-            "refused_frames": refused_streams,
-            "not_relayed": self.refused.saturating_sub(refused_streams),
-        });
-        std::fs::write(dir.join("link.json"), serde_json::to_string_pretty(&report)?)
-            .with_context(|| format!("writing {}", dir.join("link.json").display()))?;
+        LinkSummary {
+            uplink_delay: UpdateStats::of(self.delays.uplink.clone()),
+            downlink_delay: UpdateStats::of(self.delays.downlink.clone()),
+            round_trip: UpdateStats::of(self.delays.round_trip.clone()),
+            offset_uncertainty_s: self.delays.uncertainty_ns.map(stc_core::time::to_seconds),
+            refused_frames: refused_streams,
+            not_relayed: self.refused.saturating_sub(refused_streams),
+            peer_lost: self.peer_lost.clone(),
+        }
+    }
+
+    /// The centre's bridge leaves the link's figures in the run folder for the launcher
+    /// ([`LINK_REPORT`]).
+    fn write_link_report(&self) -> Result<()> {
+        let Some(dir) = &self.out_dir else { return Ok(()) };
+        if self.host != Host::Centre {
+            return Ok(());
+        }
+        let path = dir.join(LINK_REPORT);
+        std::fs::write(&path, serde_json::to_string_pretty(&self.link_summary())?)
+            .with_context(|| format!("writing {}", path.display()))?;
         Ok(())
     }
 }

@@ -33,6 +33,14 @@ pub struct FleetSummary {
     /// Processes that died mid-run and were restarted, in order.
     #[serde(default)]
     pub restarts: Vec<RestartRecord>,
+    /// A fleet split over hosts: what the centre's bridge measured of the link, every robot's
+    /// updates together (absent on one host).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<crate::bridge::LinkSummary>,
+    /// A run stopped before its end: why, and up to when it was recorded. Absent for a whole
+    /// run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end_reason: Option<String>,
 }
 
 /// What the processes of a fleet run say they published (their final statuses).
@@ -179,6 +187,8 @@ impl FleetRecord {
                 })
                 .collect(),
             restarts,
+            link: None,
+            end_reason: None,
         }
     }
 }

@@ -16,9 +16,12 @@
 pub use stc_core::medium::airtime;
 pub mod fleet;
 pub mod replay;
+mod summary_file;
 pub mod task;
 mod trace_thread;
 pub mod view;
+
+pub use summary_file::{complete_summary, summary_text};
 
 use airtime::Airtime80211g;
 use ipc_types::contract::{
@@ -122,13 +125,14 @@ pub struct ChannelAccounting {
     pub safety_stops: u64,
 }
 
-/// How late measurements were taken against the instants their commands scheduled
-/// (wall-clock runs).
+/// The statistics of a duration measured once per update: how late measurements were taken
+/// against the instants their commands scheduled (wall-clock runs), the link's delays across
+/// hosts ([`crate::bridge::LinkSummary`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct LatenessStats {
+pub struct UpdateStats {
     /// Updates measured.
     pub updates: u64,
-    /// Median lateness (s).
+    /// Median (s).
     pub p50_s: f64,
     /// 99th percentile (s).
     pub p99_s: f64,
@@ -136,8 +140,8 @@ pub struct LatenessStats {
     pub max_s: f64,
 }
 
-impl LatenessStats {
-    /// The statistics of lateness values in nanoseconds (nearest-rank percentiles).
+impl UpdateStats {
+    /// The statistics of values in nanoseconds (nearest-rank percentiles).
     pub fn of(mut values: Vec<Nanos>) -> Option<Self> {
         if values.is_empty() {
             return None;
@@ -180,7 +184,7 @@ pub struct SystemSummary {
     #[serde(flatten)]
     pub channel: ChannelAccounting,
     /// Lateness of each update against its scheduled instant (wall clock only).
-    pub lateness: Option<LatenessStats>,
+    pub lateness: Option<UpdateStats>,
     /// Messages each service rejected as corrupt or impossible (non-finite, out of order,
     /// impossible instants, unknown codes), by service name; 0 in a normal run.
     #[serde(default)]
@@ -188,6 +192,14 @@ pub struct SystemSummary {
     /// Services that died mid-run and were restarted, in order.
     #[serde(default)]
     pub restarts: Vec<RestartRecord>,
+    /// A run split over two hosts: what the centre's bridge measured of the link (absent on
+    /// one host).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<crate::bridge::LinkSummary>,
+    /// A run stopped before its end: why, and up to when it was recorded (the summary is of
+    /// what was recorded). Absent for a whole run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end_reason: Option<String>,
 }
 
 /// What the monitor checks and counts of an emulated channel.
@@ -809,13 +821,13 @@ impl MonitorLogic {
     }
 
     /// Lateness of every measurement against the instant its command scheduled.
-    pub fn lateness(&self) -> Option<LatenessStats> {
+    pub fn lateness(&self) -> Option<UpdateStats> {
         let late = self
             .sample_times
             .iter()
             .filter_map(|(k, t)| self.scheduled.get(k).map(|s| t - s))
             .collect::<Vec<_>>();
-        LatenessStats::of(late)
+        UpdateStats::of(late)
     }
 
     /// The run's report so far, as the in-process simulator makes it.
@@ -862,6 +874,8 @@ impl MonitorLogic {
                 })
                 .collect(),
             restarts: self.restarts.clone(),
+            link: None,
+            end_reason: None,
         }
     }
 }
@@ -872,12 +886,12 @@ mod tests {
 
     #[test]
     fn lateness_percentiles() {
-        let l = LatenessStats::of((1..=100).map(|v| v * 1_000).collect()).unwrap();
+        let l = UpdateStats::of((1..=100).map(|v| v * 1_000).collect()).unwrap();
         assert_eq!(
             (l.updates, l.p50_s, l.p99_s, l.max_s),
             (100, 50e-6, 99e-6, 100e-6)
         );
-        assert_eq!(LatenessStats::of(vec![]), None);
+        assert_eq!(UpdateStats::of(vec![]), None);
     }
 
     #[test]

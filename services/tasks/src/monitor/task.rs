@@ -20,10 +20,10 @@ use stc_core::Nanos;
 use stc_runtime::{Context, Input, Msg, Outbox, Task, TaskError};
 use stc_trace::{ChannelLoadRecord, PoseInFrame, Record, RunInfo, TraceWriter, TraceWriterOptions};
 
-use super::fleet::{FleetClaims, FleetRecord};
+use super::fleet::{FleetClaims, FleetRecord, FleetSummary};
 use super::trace_thread::TraceThread;
 use super::view::ViewFeed;
-use super::{MonitorLogic, PublisherCounts, RestartRecord};
+use super::{MonitorLogic, PublisherCounts, RestartRecord, SystemSummary};
 
 /// Robot and reference poses go to the trace every this many metric samples (10 ms at 1 ms).
 const POSE_DECIMATION: i64 = 10;
@@ -73,6 +73,10 @@ pub struct MonitorTask {
     grace_until: Option<Instant>,
     last_flush: Instant,
     finished: bool,
+    /// The run has started (its record is worth a summary if it stops early).
+    started: bool,
+    /// The latest sample instant accounted (the run time the record reaches).
+    recorded_to: Nanos,
     /// The live viewer's feed of each robot, in a run watched live (`stc run --live`; else
     /// none).
     views: Vec<ViewFeed>,
@@ -146,6 +150,8 @@ impl MonitorTask {
             grace_until: None,
             last_flush: Instant::now(),
             finished: false,
+            started: false,
+            recorded_to: 0,
             views: if ctx.graph.reads(TopicId::View) {
                 (0..ctx.fleet.len()).map(ViewFeed::new).collect()
             } else {
@@ -189,6 +195,7 @@ impl MonitorTask {
             }
             let last = self.measured.entry(robot).or_insert(m.update_index);
             *last = (*last).max(m.update_index);
+            self.recorded_to = self.recorded_to.max(m.sample_time_ns);
             record(&mut self.items, robot, m.header.t_ns, Record::Measurement(m));
         }
     }
@@ -428,6 +435,20 @@ impl MonitorTask {
         }
     }
 
+    /// The run's summary as JSON; `end_reason` for a run stopped before its end.
+    fn summary(&self, end_reason: Option<String>) -> Result<serde_json::Value> {
+        Ok(match &self.record {
+            Accounts::One(logic) => serde_json::to_value(SystemSummary {
+                end_reason,
+                ..logic.summary(self.clock, self.claims.clone())
+            })?,
+            Accounts::Fleet(f) => serde_json::to_value(FleetSummary {
+                end_reason,
+                ..f.summary(self.clock, &self.fleet_claims, self.restarts.clone())
+            })?,
+        })
+    }
+
     /// Writes the summary once the run is over and every publish is accounted for.
     fn finish_if_complete(&mut self) -> Result<()> {
         let claims_in = match &self.record {
@@ -465,16 +486,7 @@ impl MonitorTask {
             if all_seen || grace_over {
                 // After the grace, a command still waiting is recorded without its measurement.
                 self.settle_commands(true);
-                let json = match &self.record {
-                    Accounts::One(logic) => {
-                        serde_json::to_value(logic.summary(self.clock, self.claims.clone()))?
-                    }
-                    Accounts::Fleet(f) => serde_json::to_value(f.summary(
-                        self.clock,
-                        &self.fleet_claims,
-                        self.restarts.clone(),
-                    ))?,
-                };
+                let json = self.summary(None)?;
                 // Written by the trace thread, and on disk with everything before it before the
                 // launcher hears Done (and soon stops us).
                 let trace = self.trace.as_mut().expect("the trace is open until stop");
@@ -504,6 +516,7 @@ impl Task for MonitorTask {
             return Ok(());
         }
         match input {
+            Input::Start => self.started = true,
             Input::Message { robot, msg } => self.on_message(robot, msg),
             Input::Rejoined(r) => {
                 let name = self
@@ -555,6 +568,23 @@ impl Task for MonitorTask {
     }
 
     fn stop(&mut self) -> Result<()> {
+        // Stopped before the run's end (a host lost, a service dead, interrupted): the summary
+        // of what was recorded, saying so; the launcher adds why.
+        if self.started && !self.finished {
+            self.settle_commands(true);
+            self.account_pending(None);
+            let reason = format!(
+                "stopped before the run's end: recorded up to run time {:.3} s of {:.3} s",
+                stc_core::time::to_seconds(self.recorded_to),
+                self.horizon_s
+            );
+            let json = self.summary(Some(reason))?;
+            if let Some(trace) = self.trace.as_mut() {
+                trace.write(std::mem::take(&mut self.items))?;
+                trace.finish_run(self.recorded_to, json, self.out.join("summary.json"))?;
+            }
+            self.finished = true;
+        }
         // Finalise the trace in every case (also when stopped early): what was recorded stays.
         if let Some(t) = self.trace.take() {
             t.finish()?;

@@ -134,7 +134,7 @@ fn run(mut writer: TraceWriter, jobs: Receiver<Job>) -> Result<()> {
                 let _ = done.send(());
             }
             Job::Summary(t, json, path) => {
-                let text = serde_json::to_string_pretty(&json)? + "\n";
+                let text = super::summary_text(&json)?;
                 writer.write(&Record::Summary(json), t)?;
                 std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
             }
