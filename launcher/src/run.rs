@@ -95,9 +95,16 @@ pub struct RunArgs {
     /// With `--role centre`: the endpoint to listen on, `tcp/ADDR:PORT`.
     #[arg(long, value_name = "ENDPOINT", requires = "role")]
     pub listen: Option<String>,
-    /// With `--role`: how long to wait for the other host to connect and agree, seconds.
+    /// With `--role`: how long to wait for the other host to connect and agree, seconds (the
+    /// centre: for robot hosts covering every robot).
     #[arg(long, value_name = "SECONDS", default_value_t = 30.0, requires = "role")]
     pub peer_timeout: f64,
+    /// With `--role robot`: run only these robots' plants, `K` or `FIRST-LAST`, so that a
+    /// fleet's robots can be on robot hosts of their own (one per robot: `--robot-ids K` on
+    /// each, all with the same `--robots N`); the centre waits for hosts covering every robot
+    /// [default: every robot].
+    #[arg(long, value_name = "IDS", requires = "role")]
+    pub robot_ids: Option<stc_runtime::graph::RobotIds>,
 }
 
 impl RunArgs {
@@ -131,6 +138,13 @@ impl RunArgs {
             return Err(CommandError::Input(
                 "--restart on-failure is not available with --role: a restarted service would re-join \
                  over the link, which the bridge does not replay"
+                    .into(),
+            ));
+        }
+        if self.robot_ids.is_some() && role != Host::Robot {
+            return Err(CommandError::Input(
+                "--robot-ids chooses the robots of a robot host: give it to `stc run --role robot` \
+                 (the centre serves every robot)"
                     .into(),
             ));
         }
@@ -223,6 +237,14 @@ fn prepare(args: &RunArgs) -> Result<Prepared, CommandError> {
     }
     args.pinned_cpu()?;
     args.split()?;
+    if let Some(ids) = args.robot_ids.filter(|ids| ids.last >= fleet.len()) {
+        return Err(CommandError::Input(format!(
+            "--robot-ids {ids}: the run's robot ids are 0 to {} ({} robot{})",
+            fleet.len() - 1,
+            fleet.len(),
+            if fleet.len() == 1 { "" } else { "s" }
+        )));
+    }
     if !(args.speed.is_finite() && args.speed > 0.0) {
         return Err(CommandError::Input(format!(
             "--speed must be a positive number (got {})",
@@ -296,6 +318,7 @@ pub fn run_any(args: &RunArgs) -> Result<(Option<RunSummary>, PathBuf), CommandE
         medium: scenario.is_fleet(),
         live: live.is_some(),
         host: args.role,
+        robot_ids: args.robot_ids,
     });
     // A mismatch of the two hosts found by the bridge is an input error (exit 2).
     let summary = supervise(args, &run_id, &scenario_file, &out, &graph, live).map_err(|e| match e
@@ -369,6 +392,9 @@ fn supervise(
                 Host::Centre => "centre",
                 Host::Robot => "robot",
             });
+            if let Some(ids) = args.robot_ids {
+                cmd.arg("--robot-ids").arg(ids.to_string());
+            }
             if p.service() == ServiceId::Bridge {
                 cmd.arg("--link")
                     .arg(endpoint)

@@ -69,6 +69,7 @@ impl IpcRunner {
             connect: None,
             listen: None,
             peer_timeout: 30.0,
+            robot_ids: None,
         };
         let (summary, _) = crate::run::run(&args).map_err(|e| anyhow!("case {i}: {e}"))?;
         let summary = summary.one().ok_or_else(|| anyhow!("case {i} ran as a fleet"))?;

@@ -67,4 +67,7 @@ pub struct ServiceArgs {
     /// The bridge only: how long to wait for the other host (connect and handshake), seconds.
     #[arg(long, default_value_t = 30.0)]
     pub peer_timeout: f64,
+    /// A robot host serving only these robots (`stc run --role robot --robot-ids`).
+    #[arg(long, value_name = "IDS", requires = "host")]
+    pub robot_ids: Option<crate::graph::RobotIds>,
 }

@@ -295,6 +295,58 @@ pub const SERVICES: &[ServiceSpec] = &[
     },
 ];
 
+/// The robots one robot host serves (`stc run --role robot --robot-ids`): `K`, or the
+/// contiguous range `FIRST-LAST` (both included).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RobotIds {
+    /// The first robot id.
+    pub first: u32,
+    /// The last robot id (included).
+    pub last: u32,
+}
+
+impl RobotIds {
+    /// True if `robot` is one of them.
+    pub fn contains(&self, robot: u32) -> bool {
+        (self.first..=self.last).contains(&robot)
+    }
+
+    /// Them as a half-open range, `(first, last + 1)`.
+    pub fn range(&self) -> (u32, u32) {
+        (self.first, self.last.saturating_add(1))
+    }
+}
+
+impl std::str::FromStr for RobotIds {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let id = |t: &str| {
+            t.trim()
+                .parse::<u32>()
+                .map_err(|_| format!("{s:?} is not a robot id K or a range FIRST-LAST (e.g. 0, 2-3)"))
+        };
+        let (first, last) = match s.split_once('-') {
+            Some((a, b)) => (id(a)?, id(b)?),
+            None => (id(s)?, id(s)?),
+        };
+        if first > last {
+            return Err(format!("{s:?}: the range's first robot id is after its last"));
+        }
+        Ok(Self { first, last })
+    }
+}
+
+impl std::fmt::Display for RobotIds {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.first == self.last {
+            write!(f, "{}", self.first)
+        } else {
+            write!(f, "{}-{}", self.first, self.last)
+        }
+    }
+}
+
 /// What the graph of one run depends on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RunShape {
@@ -309,6 +361,19 @@ pub struct RunShape {
     /// The run is split over two hosts and this graph is the one of this host
     /// (`stc run --role`); `None` on one host.
     pub host: Option<Host>,
+    /// A robot host that serves only some of the robots (`--robot-ids`, one robot host per
+    /// robot of a fleet, say): them; `None`: every robot.
+    pub robot_ids: Option<RobotIds>,
+}
+
+impl RunShape {
+    /// The robots whose robot-side processes run on this host, as a half-open range.
+    pub fn robots_here(&self) -> (u32, u32) {
+        match (self.host, self.robot_ids) {
+            (Some(Host::Robot), Some(ids)) => ids.range(),
+            _ => (0, self.robots),
+        }
+    }
 }
 
 /// One process of a run.
@@ -341,7 +406,11 @@ impl Process {
     /// Runs on this host: in a run split over two hosts, a process declared for the other one
     /// is there (its launcher spawns it) and only its status crosses.
     pub fn local(&self, shape: &RunShape) -> bool {
+        let (first, end) = shape.robots_here();
         shape.host.is_none_or(|h| h == self.spec.host)
+            && !(self.spec.per_robot
+                && self.spec.host == Host::Robot
+                && !(first..end).contains(&self.instance))
     }
 
     /// Its name in logs, status and summaries: the service's name, with the robot for a
@@ -395,10 +464,15 @@ impl Graph {
                     robots: (r, r + 1),
                 }));
             } else {
+                // A robot host's bridge serves the robots of its host.
+                let robots = match spec.host {
+                    Host::Robot => shape.robots_here(),
+                    Host::Centre => (0, shape.robots),
+                };
                 processes.push(Process {
                     spec,
                     instance: 0,
-                    robots: (0, shape.robots),
+                    robots,
                 });
             }
         }
@@ -445,7 +519,7 @@ impl Graph {
     /// A process of the other host whose status this host hears over the link: on the centre,
     /// the plants (the robot host's bridge relays their status, and nothing else's).
     pub fn heard_remotely(&self, p: &Process) -> bool {
-        !p.local(&self.shape) && p.service() == ServiceId::Plant
+        self.shape.host == Some(Host::Centre) && p.service() == ServiceId::Plant
     }
 
     /// Some process of the run subscribes to `topic`.
@@ -467,6 +541,7 @@ mod tests {
             medium: false,
             live: false,
             host: None,
+            robot_ids: None,
         }
     }
 
@@ -553,6 +628,49 @@ mod tests {
         let names = |g: &Graph| g.recorded().map(|p| p.name(&g.shape)).collect::<Vec<_>>();
         assert_eq!(names(&plain), names(&live));
         assert_eq!(live.processes.len(), plain.processes.len() + 1);
+    }
+
+    #[test]
+    fn a_robot_host_of_some_robots_runs_their_plants_and_a_bridge_for_them() {
+        let ids: RobotIds = "1-2".parse().unwrap();
+        assert_eq!((ids.first, ids.last, ids.to_string()), (1, 2, "1-2".to_string()));
+        assert_eq!("3".parse::<RobotIds>().unwrap().range(), (3, 4));
+        for bad in ["", "x", "2-1", "-1", "1-", "1-2-3"] {
+            assert!(bad.parse::<RobotIds>().is_err(), "{bad:?}");
+        }
+        let robot = RunShape {
+            host: Some(Host::Robot),
+            robot_ids: Some(ids),
+            ..shape(4)
+        };
+        let g = Graph::for_run(robot);
+        let local: Vec<String> = g.local().map(|p| p.name(&g.shape)).collect();
+        assert_eq!(local, ["plant-1", "plant-2", "bridge"]);
+        assert_eq!(g.find(ServiceId::Bridge, 0).unwrap().robots, (1, 3));
+        // Every input of this host's processes has its publisher on this host.
+        for p in g.local() {
+            for input in g.inputs_of(p).filter(|i| i.topic != TopicId::Status) {
+                for r in p.robots() {
+                    assert_eq!(
+                        g.publishers_of(input.topic, r)
+                            .filter(|q| q.local(&g.shape))
+                            .count(),
+                        1,
+                        "{} reads {} of robot {r}",
+                        p.name(&g.shape),
+                        input.topic
+                    );
+                }
+            }
+        }
+        // The centre's graph is the same whichever robot hosts serve the robots.
+        let centre = RunShape {
+            host: Some(Host::Centre),
+            ..shape(4)
+        };
+        let c = Graph::for_run(centre);
+        assert_eq!(c.find(ServiceId::Bridge, 0).unwrap().robots, (0, 4));
+        assert_eq!(c.local().filter(|p| p.service() == ServiceId::Plant).count(), 0);
     }
 
     #[test]

@@ -65,6 +65,7 @@ impl Context {
             medium: scenario.is_fleet(),
             live: args.live,
             host: args.host,
+            robot_ids: args.robot_ids,
         });
         let process = *graph
             .find(service, args.instance)
