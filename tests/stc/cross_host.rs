@@ -66,32 +66,88 @@ fn records(trace: &Path) -> stc_trace::Trace {
     t
 }
 
-/// The centre and the robot host of one run, started together; their outputs.
-fn split_run(dir: &Path, run_args: &[&str], robot_args: &[&str]) -> (Output, Output, PathBuf) {
+/// The centre and the robot hosts of one run, started together (one robot host per entry of
+/// `robot_hosts`, with its own extra arguments); their outputs.
+fn split_run(dir: &Path, run_args: &[&str], robot_hosts: &[&[&str]]) -> (Output, Vec<Output>, PathBuf) {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let out = dir.join("centre");
     let out_s = out.to_string_lossy().to_string();
-    let robot_out = dir.join("robot").to_string_lossy().to_string();
     let mut centre: Vec<&str> = vec![
         "run", "--role", "centre", "--listen", &endpoint, "--out", &out_s, "--json",
     ];
     centre.extend(run_args);
-    let mut robot: Vec<&str> = vec![
-        "run",
-        "--role",
-        "robot",
-        "--connect",
-        &endpoint,
-        "--out",
-        &robot_out,
-    ];
-    robot.extend(run_args);
-    robot.extend(robot_args);
+    let robot_outs: Vec<String> = (0..robot_hosts.len())
+        .map(|i| dir.join(format!("robot{i}")).to_string_lossy().to_string())
+        .collect();
     let c = spawn(&centre);
-    let r = spawn(&robot);
-    let r = finish(r, Duration::from_secs(120), "the robot host");
+    let robots: Vec<Child> = robot_hosts
+        .iter()
+        .zip(&robot_outs)
+        .map(|(extra, robot_out)| {
+            let mut robot: Vec<&str> = vec![
+                "run",
+                "--role",
+                "robot",
+                "--connect",
+                &endpoint,
+                "--out",
+                robot_out,
+            ];
+            robot.extend(run_args);
+            robot.extend(*extra);
+            spawn(&robot)
+        })
+        .collect();
+    let r = robots
+        .into_iter()
+        .map(|r| finish(r, Duration::from_secs(120), "a robot host"))
+        .collect();
     let c = finish(c, Duration::from_secs(120), "the centre");
     (c, r, out)
+}
+
+/// summary.json as the monitor writes it, of a JSON value.
+fn summary_bytes(v: &Value) -> Vec<u8> {
+    stc_tasks::monitor::summary_text(v).unwrap().into_bytes()
+}
+
+/// The `link` section of a split run's summary, checked: every frame accepted, and each
+/// delay either not measured (null) or measured for at most `measurements` updates with
+/// p50 ≤ p99 ≤ max. Returns how many updates each of uplink, downlink and round trip has.
+fn check_link_section(summary: &Value, measurements: u64) -> [u64; 3] {
+    let link = &summary["link"];
+    assert!(link.is_object(), "no link section: {summary}");
+    assert_eq!(link["refused_frames"], 0, "{link}");
+    assert_eq!(link["not_relayed"], 0, "{link}");
+    let mut counts = [0; 3];
+    for (i, key) in ["uplink_delay", "downlink_delay", "round_trip"]
+        .into_iter()
+        .enumerate()
+    {
+        let s = &link[key];
+        if s.is_null() {
+            continue;
+        }
+        let n = s["updates"].as_u64().unwrap_or_else(|| panic!("{key}: {s}"));
+        assert!(
+            (1..=measurements).contains(&n),
+            "{key}: {n} of {measurements}: {s}"
+        );
+        let q = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{key}.{k}: {s}"));
+        assert!(q("p50_s") <= q("p99_s") && q("p99_s") <= q("max_s"), "{key}: {s}");
+        counts[i] = n;
+    }
+    if counts[2] > 0 {
+        assert!(link["round_trip"]["p50_s"].as_f64().unwrap() > 0.0, "{link}");
+    }
+    // The offset's uncertainty is stated exactly when a one-way delay was measured.
+    let u = &link["offset_uncertainty_s"];
+    assert_eq!(u.is_null(), counts[0] + counts[1] == 0, "{link}");
+    assert!(
+        u.is_null() || u.as_f64().is_some_and(|u| u.is_finite() && u >= 0.0),
+        "{link}"
+    );
+    counts
 }
 
 fn one_host(dir: &Path, run_args: &[&str]) -> PathBuf {
@@ -138,32 +194,48 @@ fn assert_same_records(a: &stc_trace::Trace, b: &stc_trace::Trace) {
 }
 
 fn check_split_equals_one_host(run_args: &[&str]) {
+    check_split_over_hosts_equals_one_host(run_args, &[&[]]);
+}
+
+/// A sim run split over the centre and `robot_hosts` equals the one-host run: summary.json
+/// byte for byte but for its `link` section (the link's wall-clock delays, which only a split
+/// run has), and the trace's records.
+fn check_split_over_hosts_equals_one_host(run_args: &[&str], robot_hosts: &[&[&str]]) {
     let dir = tempfile::tempdir().unwrap();
     let one = one_host(dir.path(), run_args);
-    let (c, r, split) = split_run(dir.path(), run_args, &[]);
+    let (c, robots, split) = split_run(dir.path(), run_args, robot_hosts);
     assert!(c.status.success(), "centre: {}", stderr(&c));
-    assert!(r.status.success(), "robot host: {}", stderr(&r));
-    assert!(stderr(&r).contains("the centre ended the run"), "{}", stderr(&r));
-    // summary.json byte for byte, and what the centre printed.
-    assert_eq!(
-        std::fs::read(one.join("summary.json")).unwrap(),
-        std::fs::read(split.join("summary.json")).unwrap(),
-        "summary.json differs"
-    );
+    for (i, r) in robots.iter().enumerate() {
+        assert!(r.status.success(), "robot host {i}: {}", stderr(r));
+        assert!(stderr(r).contains("the centre ended the run"), "{}", stderr(r));
+        // A robot host keeps no record.
+        assert!(!dir.path().join(format!("robot{i}/summary.json")).exists());
+    }
+    let mut summary = read_json(&split.join("summary.json"));
+    // What the centre printed is its summary.json, link section included.
     let printed: Value = serde_json::from_slice(&c.stdout).unwrap();
-    assert_eq!(printed, read_json(&one.join("summary.json")));
+    assert_eq!(printed, summary);
     let (a, b) = (
         records(&one.join("trace.mcap")),
         records(&split.join("trace.mcap")),
     );
     assert!(!a.robots.is_empty() && !a.robots[0].measurements.is_empty());
     assert_same_records(&a, &b);
-    // The link's own report: every uplink and downlink frame accepted, delays measured.
-    let link = read_json(&split.join("link.json"));
-    assert_eq!(link["refused_frames"], 0, "{link}");
-    assert_eq!(link["not_relayed"], 0, "{link}");
-    // The robot host keeps no record.
-    assert!(!dir.path().join("robot/summary.json").exists());
+    // The link's figures: in sim mode as on the wall clock, what the bridge measured of the
+    // real transport (so not part of the comparison), each well defined.
+    let measurements: u64 = b.robots.iter().map(|r| r.measurements.len() as u64).sum();
+    check_link_section(&summary, measurements);
+    assert!(
+        !split.join("link.json").exists(),
+        "the bridge's report is folded into the summary"
+    );
+    // Everything else byte for byte.
+    summary.as_object_mut().unwrap().remove("link");
+    assert_eq!(
+        std::fs::read(one.join("summary.json")).unwrap(),
+        summary_bytes(&summary),
+        "summary.json differs (its link section left out)"
+    );
 }
 
 #[test]
@@ -182,6 +254,125 @@ fn a_fleet_split_over_two_hosts_equals_the_one_host_fleet() {
 }
 
 #[test]
+fn a_wall_clock_split_run_has_the_links_delays_in_its_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_args = [
+        "--preset",
+        "paper-experiment",
+        "--trigger",
+        "periodic:0.1",
+        "--clock",
+        "wall",
+        "--speed",
+        "20",
+    ];
+    let (c, robots, split) = split_run(dir.path(), &run_args, &[&[]]);
+    assert!(c.status.success(), "centre: {}", stderr(&c));
+    assert!(robots[0].status.success(), "robot host: {}", stderr(&robots[0]));
+    let summary = read_json(&split.join("summary.json"));
+    assert!(summary.get("end_reason").is_none(), "{summary}");
+    let printed: Value = serde_json::from_slice(&c.stdout).unwrap();
+    assert_eq!(printed, summary);
+    let measurements = summary["uplink_publishes"].as_u64().unwrap();
+    let [up, down, rtt] = check_link_section(&summary, measurements);
+    // The clock offset is estimated before the run starts: (nearly) every update is measured.
+    for (what, n) in [("uplink", up), ("downlink", down), ("round trip", rtt)] {
+        assert!(
+            n * 10 >= measurements * 9,
+            "{what}: {n} of {measurements} updates measured"
+        );
+    }
+    eprintln!("link: {}", summary["link"]);
+}
+
+#[test]
+fn a_fleet_with_one_robot_host_per_robot_equals_the_one_host_fleet() {
+    check_split_over_hosts_equals_one_host(
+        &["--preset", "paper-reach", "--robots", "2"],
+        &[&["--robot-ids", "0"], &["--robot-ids", "1"]],
+    );
+}
+
+/// `stc run --preset paper-reach ARGS` exits 2 before anything starts, saying `needs`.
+fn assert_refused(args: &[&str], needs: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o").to_string_lossy().to_string();
+    let mut all = vec!["run", "--preset", "paper-reach", "--out", &out];
+    all.extend(args);
+    let o = stc().args(&all).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+    assert!(stderr(&o).contains(needs), "{args:?}: {}", stderr(&o));
+    assert!(
+        !dir.path().join("o/trace.mcap").exists(),
+        "{args:?}: a run started"
+    );
+}
+
+#[test]
+fn robot_ids_outside_the_fleet_or_off_a_robot_host_exit_2() {
+    let robot = "--role robot --connect tcp/127.0.0.1:1";
+    for (args, needs) in [
+        (format!("--robots 2 {robot} --robot-ids 2"), "--robot-ids 2"),
+        (format!("{robot} --robot-ids 0-1"), "--robot-ids 0-1"),
+        (
+            "--robots 2 --role centre --listen tcp/127.0.0.1:7447 --robot-ids 0".to_string(),
+            "--robot-ids",
+        ),
+        (format!("--robots 2 {robot} --robot-ids 1-0"), "--robot-ids"),
+        (format!("--robots 2 {robot} --robot-ids x"), "--robot-ids"),
+    ] {
+        assert_refused(&args.split_whitespace().collect::<Vec<_>>(), needs);
+    }
+}
+
+/// A fleet of `robots` split over the centre and one robot host per entry of `hosts` (its
+/// `--robot-ids`), every side with `--peer-timeout 5`; their outputs, and how long it took.
+fn fleet_hosts(robots: &str, hosts: &[&str]) -> (Output, Vec<Output>, Duration) {
+    let dir = tempfile::tempdir().unwrap();
+    let common = [
+        "--preset",
+        "paper-reach",
+        "--robots",
+        robots,
+        "--peer-timeout",
+        "5",
+    ];
+    let ids: Vec<[&str; 2]> = hosts.iter().map(|ids| ["--robot-ids", *ids]).collect();
+    let extra: Vec<&[&str]> = ids.iter().map(|a| a.as_slice()).collect();
+    let start = Instant::now();
+    let (c, r, _) = split_run(dir.path(), &common, &extra);
+    (c, r, start.elapsed())
+}
+
+#[test]
+fn robot_hosts_claiming_the_same_robot_exit_2() {
+    // Whichever hello comes second claims robot 1 again: it is refused, and the centre,
+    // which then cannot have robot 0 or 2, ends too.
+    let (c, r, _) = fleet_hosts("3", &["0-1", "1-2"]);
+    assert_eq!(c.status.code(), Some(2), "centre: {}", stderr(&c));
+    assert!(
+        stderr(&c).contains("another host already claimed"),
+        "{}",
+        stderr(&c)
+    );
+    assert!(
+        r.iter()
+            .any(|o| o.status.code() == Some(2) && stderr(o).contains("the two hosts do not agree")),
+        "robot hosts: {:?}",
+        r.iter().map(stderr).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn a_robot_no_host_serves_is_a_clear_error_within_the_peer_timeout() {
+    let (c, r, took) = fleet_hosts("2", &["0"]);
+    assert_eq!(c.status.code(), Some(1), "centre: {}", stderr(&c));
+    assert!(stderr(&c).contains("no hello from robots [1]"), "{}", stderr(&c));
+    assert_eq!(r[0].status.code(), Some(1), "robot host: {}", stderr(&r[0]));
+    eprintln!("the missing robot reported, and both sides ended, after {took:?}");
+}
+
+#[test]
 fn a_role_without_its_endpoint_exits_2() {
     for (args, needs) in [
         (vec!["--role", "robot"], "--role robot needs --connect"),
@@ -192,13 +383,7 @@ fn a_role_without_its_endpoint_exits_2() {
         ),
         (vec!["--role", "robot", "--connect", "udp/127.0.0.1:1"], "tcp/"),
     ] {
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("o").to_string_lossy().to_string();
-        let mut all = vec!["run", "--preset", "paper-reach", "--out", &out];
-        all.extend(&args);
-        let o = stc().args(&all).output().unwrap();
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
-        assert!(stderr(&o).contains(needs), "{args:?}: {}", stderr(&o));
+        assert_refused(&args, needs);
     }
 }
 
@@ -277,8 +462,9 @@ fn an_unreachable_centre_is_a_clear_error_within_a_bounded_time() {
     eprintln!("unreachable centre reported after {:?}", start.elapsed());
 }
 
-/// A wall-clock run long enough to kill one side mid-run; the other side's output.
-fn kill_mid_run(victim: &str) -> (Output, PathBuf) {
+/// A wall-clock run long enough to kill one side mid-run; the other side's output, its
+/// output folder and how long it took to end after the kill.
+fn kill_mid_run(victim: &str) -> (Output, PathBuf, Duration) {
     let dir = tempfile::tempdir().unwrap().keep();
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let out = |n: &str| dir.join(n).to_string_lossy().to_string();
@@ -292,9 +478,9 @@ fn kill_mid_run(victim: &str) -> (Output, PathBuf) {
     let mut r = spawn(&r_args);
     // Mid-run: the centre's trace has started and the link is up.
     std::thread::sleep(Duration::from_secs(6));
-    let (victim_child, survivor) = match victim {
-        "centre" => (&mut c, r),
-        _ => (&mut r, c),
+    let (victim_child, survivor, survivor_out) = match victim {
+        "centre" => (&mut c, r, dir.join("r")),
+        _ => (&mut r, c, dir.join("c")),
     };
     assert!(
         victim_child.try_wait().unwrap().is_none(),
@@ -305,13 +491,17 @@ fn kill_mid_run(victim: &str) -> (Output, PathBuf) {
     let _ = victim_child.wait();
     let start = Instant::now();
     let o = finish(survivor, Duration::from_secs(30), "the surviving host");
-    eprintln!("the other side ended {:?} after the kill", start.elapsed());
-    (o, dir.join("c"))
+    let took = start.elapsed();
+    eprintln!("the other side ended {took:?} after the kill");
+    // Nothing of the surviving host is left running.
+    let left = crate::system::processes_mentioning(&survivor_out.to_string_lossy());
+    assert!(left.is_empty(), "left behind: {left:?}");
+    (o, survivor_out, took)
 }
 
 #[test]
 fn killing_the_centre_mid_run_ends_the_robot_host_saying_so() {
-    let (o, _) = kill_mid_run("centre");
+    let (o, _, _) = kill_mid_run("centre");
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let err = stderr(&o);
     assert!(
@@ -322,14 +512,129 @@ fn killing_the_centre_mid_run_ends_the_robot_host_saying_so() {
 }
 
 #[test]
-fn killing_the_robot_host_mid_run_ends_the_centre_with_the_reason_and_keeps_the_trace() {
-    let (o, out) = kill_mid_run("robot");
+fn killing_the_robot_host_mid_run_ends_the_centre_with_the_reason_and_keeps_the_record() {
+    let (o, out, _) = kill_mid_run("robot");
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let err = stderr(&o);
     assert!(err.contains("the robot host disappeared"), "{err}");
-    assert!(err.contains("the trace"), "{err}");
+    assert!(err.contains("the trace and summary kept"), "{err}");
     let trace = stc_trace::read_trace(out.join("trace.mcap")).expect("the trace is kept");
-    assert!(!trace.robots[0].measurements.is_empty());
+    let measurements = trace.robots[0].measurements.len() as u64;
+    assert!(measurements > 0);
+    // The summary of what was recorded, with why the run ended, and the link's delays
+    // until then (wall clock: measured for most updates).
+    let summary = read_json(&out.join("summary.json"));
+    let reason = summary["end_reason"]
+        .as_str()
+        .unwrap_or_else(|| panic!("{summary}"));
+    assert!(reason.contains("the robot host disappeared"), "{reason}");
+    assert!(reason.contains("recorded up to run time"), "{reason}");
+    assert!(summary["updates"].as_u64().unwrap() > 0, "{summary}");
+    assert!(summary["link"]["peer_lost"].is_string(), "{summary}");
+    // (A measurement relayed as the run stopped may not have been drained into the trace.)
+    let [up, down, rtt] = check_link_section(&summary, measurements + 1);
+    assert!(up > 0 && down > 0 && rtt > 0, "{}", summary["link"]);
+    // The trace's own summary record says so too.
+    assert!(trace
+        .summary
+        .as_ref()
+        .is_some_and(|s| s["end_reason"].is_string()));
+}
+
+/// Removes the two network namespaces when the test ends, passed or not.
+struct Namespaces {
+    script: PathBuf,
+    env: [(&'static str, String); 2],
+}
+
+impl Namespaces {
+    fn run(&self, arg: &str) -> Output {
+        Command::new("bash")
+            .arg(&self.script)
+            .arg(arg)
+            .envs(self.env.iter().map(|(k, v)| (*k, v.as_str())))
+            .output()
+            .unwrap()
+    }
+
+    /// `stc ARGS` run in one namespace (`centre` or `robot`).
+    fn stc_in(&self, host: &str, args: &[&str]) -> Child {
+        Command::new("bash")
+            .arg(&self.script)
+            .arg(host)
+            .arg(env!("CARGO_BIN_EXE_stc"))
+            .args(args)
+            .envs(self.env.iter().map(|(k, v)| (*k, v.as_str())))
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    }
+}
+
+impl Drop for Namespaces {
+    fn drop(&mut self) {
+        let _ = self.run("down");
+    }
+}
+
+/// The two roles in two network namespaces joined by a veth pair
+/// (scripts/netns-two-hosts.sh): each host has only its own loopback and the veth's address,
+/// so the link is a real network interface between them.
+#[test]
+fn a_sim_run_split_over_two_network_namespaces_equals_the_one_host_run() {
+    let tag = std::process::id() % 100_000;
+    let ns = Namespaces {
+        script: Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/netns-two-hosts.sh"),
+        env: [
+            ("STC_NETNS_CENTRE", format!("stc-c{tag}")),
+            ("STC_NETNS_ROBOT", format!("stc-r{tag}")),
+        ],
+    };
+    let up = ns.run("up");
+    if !up.status.success() {
+        eprintln!(
+            "SKIPPED: two network namespaces joined by a veth pair are not available here \
+             (scripts/netns-two-hosts.sh up needs root for `ip netns add`): {}",
+            stderr(&up).trim()
+        );
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let run_args = ["--preset", "paper-reach"];
+    let one = one_host(dir.path(), &run_args);
+    let (co, ro) = (dir.path().join("centre"), dir.path().join("robot"));
+    let (co_s, ro_s) = (co.to_string_lossy().to_string(), ro.to_string_lossy().to_string());
+    // The centre's address exists only inside the two namespaces.
+    let endpoint = "tcp/10.231.0.1:7447";
+    let mut c_args = vec![
+        "run", "--role", "centre", "--listen", endpoint, "--out", &co_s, "--json",
+    ];
+    c_args.extend(run_args);
+    let mut r_args = vec!["run", "--role", "robot", "--connect", endpoint, "--out", &ro_s];
+    r_args.extend(run_args);
+    let c = ns.stc_in("centre", &c_args);
+    let r = ns.stc_in("robot", &r_args);
+    let r = finish(r, Duration::from_secs(120), "the robot host");
+    let c = finish(c, Duration::from_secs(120), "the centre");
+    assert!(c.status.success(), "centre: {}", stderr(&c));
+    assert!(r.status.success(), "robot host: {}", stderr(&r));
+    assert_same_records(
+        &records(&one.join("trace.mcap")),
+        &records(&co.join("trace.mcap")),
+    );
+    let mut summary = read_json(&co.join("summary.json"));
+    let measurements = read_json(&one.join("summary.json"))["uplink_publishes"]
+        .as_u64()
+        .unwrap();
+    check_link_section(&summary, measurements);
+    summary.as_object_mut().unwrap().remove("link");
+    assert_eq!(
+        std::fs::read(one.join("summary.json")).unwrap(),
+        summary_bytes(&summary),
+        "summary.json differs (its link section left out)"
+    );
 }
 
 /// The link venv's Python with eclipse-zenoh (.ci/install-link-deps), if installed.

@@ -31,7 +31,7 @@ fn read_json(path: &Path) -> Value {
 }
 
 /// Processes whose command line mentions `needle` (the run's unique output folder).
-fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
+pub(crate) fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
     let mut found = Vec::new();
     for entry in std::fs::read_dir("/proc").unwrap().flatten() {
         let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
