@@ -95,9 +95,16 @@ pub struct RunArgs {
     /// With `--role centre`: the endpoint to listen on, `tcp/ADDR:PORT`.
     #[arg(long, value_name = "ENDPOINT", requires = "role")]
     pub listen: Option<String>,
-    /// With `--role`: how long to wait for the other host to connect and agree, seconds.
+    /// With `--role`: how long to wait for the other host to connect and agree, seconds (the
+    /// centre: for robot hosts covering every robot).
     #[arg(long, value_name = "SECONDS", default_value_t = 30.0, requires = "role")]
     pub peer_timeout: f64,
+    /// With `--role robot`: run only these robots' plants, `K` or `FIRST-LAST`, so that a
+    /// fleet's robots can be on robot hosts of their own (one per robot: `--robot-ids K` on
+    /// each, all with the same `--robots N`); the centre waits for hosts covering every robot
+    /// [default: every robot].
+    #[arg(long, value_name = "IDS", requires = "role")]
+    pub robot_ids: Option<stc_runtime::graph::RobotIds>,
 }
 
 impl RunArgs {
@@ -131,6 +138,13 @@ impl RunArgs {
             return Err(CommandError::Input(
                 "--restart on-failure is not available with --role: a restarted service would re-join \
                  over the link, which the bridge does not replay"
+                    .into(),
+            ));
+        }
+        if self.robot_ids.is_some() && role != Host::Robot {
+            return Err(CommandError::Input(
+                "--robot-ids chooses the robots of a robot host: give it to `stc run --role robot` \
+                 (the centre serves every robot)"
                     .into(),
             ));
         }
@@ -223,6 +237,14 @@ fn prepare(args: &RunArgs) -> Result<Prepared, CommandError> {
     }
     args.pinned_cpu()?;
     args.split()?;
+    if let Some(ids) = args.robot_ids.filter(|ids| ids.last >= fleet.len()) {
+        return Err(CommandError::Input(format!(
+            "--robot-ids {ids}: the run's robot ids are 0 to {} ({} robot{})",
+            fleet.len() - 1,
+            fleet.len(),
+            if fleet.len() == 1 { "" } else { "s" }
+        )));
+    }
     if !(args.speed.is_finite() && args.speed > 0.0) {
         return Err(CommandError::Input(format!(
             "--speed must be a positive number (got {})",
@@ -296,6 +318,7 @@ pub fn run_any(args: &RunArgs) -> Result<(Option<RunSummary>, PathBuf), CommandE
         medium: scenario.is_fleet(),
         live: live.is_some(),
         host: args.role,
+        robot_ids: args.robot_ids,
     });
     // A mismatch of the two hosts found by the bridge is an input error (exit 2).
     let summary = supervise(args, &run_id, &scenario_file, &out, &graph, live).map_err(|e| match e
@@ -369,6 +392,9 @@ fn supervise(
                 Host::Centre => "centre",
                 Host::Robot => "robot",
             });
+            if let Some(ids) = args.robot_ids {
+                cmd.arg("--robot-ids").arg(ids.to_string());
+            }
             if p.service() == ServiceId::Bridge {
                 cmd.arg("--link")
                     .arg(endpoint)
@@ -532,8 +558,10 @@ fn supervise(
         if wake.is_terminate() {
             tracing::warn!("interrupted: stopping every service");
             stop(&mut control, &group);
+            let kept = complete_summary(out, "interrupted (SIGINT or SIGTERM)");
             return Err(anyhow!(
-                "interrupted; services stopped, trace finalised in {}",
+                "interrupted; services stopped, trace{} finalised in {}",
+                if kept { " and summary" } else { "" },
                 out.display()
             ));
         }
@@ -643,7 +671,7 @@ fn supervise(
             // The centre keeps what was recorded: the monitor finishes the trace and summary
             // on Stop.
             let _ = stop(&mut control, &group);
-            let kept = out.join("summary.json").exists();
+            let kept = complete_summary(out, &reason);
             let reason = format!(
                 "{reason}; every other service was stopped{}",
                 if kept {
@@ -659,6 +687,7 @@ fn supervise(
             });
         }
         group.stop_all(Duration::from_millis(300));
+        complete_summary(out, &reason);
         if reason.starts_with("the two hosts do not agree") {
             return Err(CommandError::Input(format!("{reason}; every other service was stopped")).into());
         }
@@ -679,6 +708,10 @@ fn supervise(
             bad.describe()
         ));
     }
+    // A split run's summary gets the link's figures the centre's bridge left on its way out.
+    if split.is_some() {
+        stc_tasks::monitor::complete_summary(out, None).context("completing summary.json")?;
+    }
     let text = std::fs::read_to_string(out.join("summary.json")).context("reading summary.json")?;
     let summary = if graph.shape.medium {
         RunSummary::Fleet(serde_json::from_str(&text).context("parsing summary.json")?)
@@ -693,6 +726,15 @@ fn supervise(
         ));
     }
     Ok(Some(summary))
+}
+
+/// Completes the summary of a run that ended early with why (`cause`, unless the bridge
+/// reported the peer's loss); whether the run folder holds a summary.
+fn complete_summary(out: &Path, cause: &str) -> bool {
+    stc_tasks::monitor::complete_summary(out, Some(cause)).unwrap_or_else(|e| {
+        eprintln!("stc run: {e:#}");
+        out.join("summary.json").exists()
+    })
 }
 
 /// Why a process that ended (`exit`) is not restarted, as the run's error; `None` to restart
@@ -759,6 +801,9 @@ pub fn format_run_summary(s: &RunSummary, out: &Path) -> String {
             ));
             let rejected: u64 = f.rejected.values().sum();
             text.push_str(&format!("rejected        {rejected} messages, every process\n"));
+            if let Some(l) = &f.link {
+                text.push_str(&format_link(l));
+            }
             text.push_str(&format!("trace           {}\n", out.join("trace.mcap").display()));
             text
         }
@@ -779,10 +824,10 @@ pub fn format_summary(s: &SystemSummary, out: &Path) -> String {
         c.channel_utilisation * 100.0,
         c.unaccounted_publishes
     ));
-    if let Some(l) = s.lateness {
+    if let Some(l) = &s.lateness {
         text.push_str(&format!(
-            "lateness        p50 {:.6} s   p99 {:.6} s   max {:.6} s   ({} updates, against scheduled instants)\n",
-            l.p50_s, l.p99_s, l.max_s, l.updates
+            "lateness        {} against scheduled instants\n",
+            percentiles(l)
         ));
     }
     let rejected: Vec<String> = s.rejected.iter().map(|(k, v)| format!("{k} {v}")).collect();
@@ -798,6 +843,34 @@ pub fn format_summary(s: &SystemSummary, out: &Path) -> String {
             r.service, r.t_sim_s
         ));
     }
+    if let Some(l) = &s.link {
+        text.push_str(&format_link(l));
+    }
     text.push_str(&format!("trace           {}\n", out.join("trace.mcap").display()));
+    text
+}
+
+/// A per-update duration's p50 / p99 / max and how many updates.
+fn percentiles(s: &stc_tasks::monitor::UpdateStats) -> String {
+    format!(
+        "p50 {:.6} s   p99 {:.6} s   max {:.6} s   ({} updates)",
+        s.p50_s, s.p99_s, s.max_s, s.updates
+    )
+}
+
+/// The link's lines of a split run's summary: each delay's p50 / p99 / max per update.
+fn format_link(l: &stc_tasks::bridge::LinkSummary) -> String {
+    let stats = |s: &Option<stc_tasks::monitor::UpdateStats>| {
+        s.as_ref().map_or("not measured".to_string(), percentiles)
+    };
+    let mut text = format!("link uplink     {}\n", stats(&l.uplink_delay));
+    text.push_str(&format!("link downlink   {}\n", stats(&l.downlink_delay)));
+    text.push_str(&format!("link round trip {}\n", stats(&l.round_trip)));
+    text.push_str(&format!(
+        "link            one-way delays within ± {}, {} frames refused\n",
+        l.offset_uncertainty_s
+            .map_or("-".to_string(), |u| format!("{u:.6} s")),
+        l.refused_frames
+    ));
     text
 }
