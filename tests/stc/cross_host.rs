@@ -117,6 +117,16 @@ fn summary_bytes(v: &Value) -> Vec<u8> {
 fn check_link_section(summary: &Value, measurements: u64) -> [u64; 3] {
     let link = &summary["link"];
     assert!(link.is_object(), "no link section: {summary}");
+    check_link(link, measurements)
+}
+
+/// The link's figures of a split run in simulated time: the bridge's report beside the
+/// summary (which stays the run's own), checked as [`check_link_section`] does.
+fn check_link_report(dir: &Path, measurements: u64) -> [u64; 3] {
+    check_link(&read_json(&dir.join("link.json")), measurements)
+}
+
+fn check_link(link: &Value, measurements: u64) -> [u64; 3] {
     assert_eq!(link["refused_frames"], 0, "{link}");
     assert_eq!(link["not_relayed"], 0, "{link}");
     let mut counts = [0; 3];
@@ -198,8 +208,8 @@ fn check_split_equals_one_host(run_args: &[&str]) {
 }
 
 /// A sim run split over the centre and `robot_hosts` equals the one-host run: summary.json
-/// byte for byte but for its `link` section (the link's wall-clock delays, which only a split
-/// run has), and the trace's records.
+/// byte for byte, and the trace's records; the link's wall-clock delays, which only a split
+/// run has, are in link.json beside it.
 fn check_split_over_hosts_equals_one_host(run_args: &[&str], robot_hosts: &[&[&str]]) {
     let dir = tempfile::tempdir().unwrap();
     let one = one_host(dir.path(), run_args);
@@ -211,8 +221,8 @@ fn check_split_over_hosts_equals_one_host(run_args: &[&str], robot_hosts: &[&[&s
         // A robot host keeps no record.
         assert!(!dir.path().join(format!("robot{i}/summary.json")).exists());
     }
-    let mut summary = read_json(&split.join("summary.json"));
-    // What the centre printed is its summary.json, link section included.
+    let summary = read_json(&split.join("summary.json"));
+    // What the centre printed is its summary.json.
     let printed: Value = serde_json::from_slice(&c.stdout).unwrap();
     assert_eq!(printed, summary);
     let (a, b) = (
@@ -221,20 +231,15 @@ fn check_split_over_hosts_equals_one_host(run_args: &[&str], robot_hosts: &[&[&s
     );
     assert!(!a.robots.is_empty() && !a.robots[0].measurements.is_empty());
     assert_same_records(&a, &b);
-    // The link's figures: in sim mode as on the wall clock, what the bridge measured of the
-    // real transport (so not part of the comparison), each well defined.
+    // The link's figures: what the bridge measured of the real transport, each well defined,
+    // in a file of their own in simulated time, so that the summary stays the run's.
     let measurements: u64 = b.robots.iter().map(|r| r.measurements.len() as u64).sum();
-    check_link_section(&summary, measurements);
-    assert!(
-        !split.join("link.json").exists(),
-        "the bridge's report is folded into the summary"
-    );
-    // Everything else byte for byte.
-    summary.as_object_mut().unwrap().remove("link");
+    check_link_report(&split, measurements);
+    assert!(summary.get("link").is_none(), "{summary}");
     assert_eq!(
         std::fs::read(one.join("summary.json")).unwrap(),
         summary_bytes(&summary),
-        "summary.json differs (its link section left out)"
+        "summary.json differs"
     );
 }
 
@@ -624,16 +629,14 @@ fn a_sim_run_split_over_two_network_namespaces_equals_the_one_host_run() {
         &records(&one.join("trace.mcap")),
         &records(&co.join("trace.mcap")),
     );
-    let mut summary = read_json(&co.join("summary.json"));
     let measurements = read_json(&one.join("summary.json"))["uplink_publishes"]
         .as_u64()
         .unwrap();
-    check_link_section(&summary, measurements);
-    summary.as_object_mut().unwrap().remove("link");
+    check_link_report(&co, measurements);
     assert_eq!(
         std::fs::read(one.join("summary.json")).unwrap(),
-        summary_bytes(&summary),
-        "summary.json differs (its link section left out)"
+        std::fs::read(co.join("summary.json")).unwrap(),
+        "summary.json differs"
     );
 }
 

@@ -13,8 +13,9 @@ pub fn summary_text(summary: &serde_json::Value) -> Result<String> {
 }
 
 /// Completes the summary.json in `out`, once every service of the run has ended:
-/// * a run split over hosts: the `link` section, from the report the centre's bridge leaves
-///   in `out` when it ends (the file is removed: the summary holds it);
+/// * a run split over hosts on the wall clock: the `link` section, from the report the
+///   centre's bridge leaves in `out` when it ends (the file is removed: the summary holds it);
+///   in simulated time the report stays beside the summary, which stays the run's own;
 /// * a run stopped before its end (the monitor then wrote the summary of what was recorded,
 ///   with its `end_reason`): `cause` — or the peer's loss the bridge reported — goes before
 ///   the monitor's reason.
@@ -45,6 +46,10 @@ pub fn complete_summary(out: &Path, cause: Option<&str>) -> Result<bool> {
         .and_then(|r| r.as_str())
         .map(str::to_string);
     let cause = link.as_ref().and_then(|l| l.peer_lost.as_deref()).or(cause);
+    // In simulated time the summary is the run's, bit for bit whichever hosts ran it: the
+    // link's wall-clock figures of the real transport stay in their own file.
+    let sim = fields.get("clock").and_then(|c| c.as_str()) == Some("sim");
+    let link = link.as_ref().filter(|_| !sim);
     let changed = match (early, cause) {
         (Some(recorded), Some(cause)) => {
             fields.insert("end_reason".into(), format!("{cause}; {recorded}").into());
@@ -128,6 +133,18 @@ mod tests {
         assert!(done.get("end_reason").is_none());
         done.as_object_mut().unwrap().remove("link");
         assert_eq!(summary_text(&done).unwrap(), text);
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn in_simulated_time_the_link_report_stays_beside_an_untouched_summary() {
+        let dir = folder("sim-link");
+        let text = write_summary(&dir, serde_json::json!({"clock": "sim", "updates": 3}));
+        let report = serde_json::to_string(&link(None)).unwrap();
+        std::fs::write(dir.join(LINK_REPORT), &report).unwrap();
+        assert!(complete_summary(&dir, None).unwrap());
+        assert_eq!(std::fs::read_to_string(dir.join("summary.json")).unwrap(), text);
+        assert_eq!(std::fs::read_to_string(dir.join(LINK_REPORT)).unwrap(), report);
         let _ = std::fs::remove_dir_all(dir);
     }
 
