@@ -493,8 +493,11 @@ pub fn run<T: Task>(
         rejected: 0,
         done_announced: false,
     };
-    life.announce(ServiceState::Ready, 0)?;
+    // The task is built before Ready: the launcher pins each service's threads when all are
+    // Ready, and a thread the task starts (the monitor's trace writer) must exist by then to
+    // be moved off the loop's core (else it inherits the main thread's pin to it).
     let mut task = make(&ctx)?;
+    life.announce(ServiceState::Ready, 0)?;
     // Input from outside iceoryx2 (the link bridge's Zenoh side) wakes the loop through a
     // listener of the task's own.
     if let Some(listener) = task.wake_source() {
