@@ -36,6 +36,21 @@ pub struct RunArgs {
     /// Speed-up of the wall clock (e.g. 20 runs 20 times faster than real time).
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
+    /// With --clock wall: how the services wait for a deadline (a plant for its next sample).
+    /// `timerfd-spin` (the default) sets an absolute CLOCK_MONOTONIC timer (timerfd) beside
+    /// the messages in the same wait, to 300 µs before the deadline, and spins the rest;
+    /// `timerfd` without the spin; `sleep-spin` and `sleep` sleep the last 1–2 ms in
+    /// clock_nanosleep (a message then waits for the deadline); `waitset` waits in iceoryx2's
+    /// WaitSet, whose timeouts are whole milliseconds, and spins the last 1–2 ms. Lateness of
+    /// each is in BENCHMARKS.md.
+    #[arg(long, value_enum, value_name = "TIMER")]
+    pub timer: Option<stc_runtime::Timer>,
+    /// With --clock wall: run the control loop's services (not the monitor) under the
+    /// SCHED_FIFO real-time policy, so that a build or any other normal process on the
+    /// machine cannot delay an update. Needs root or CAP_SYS_NICE; where it is refused the
+    /// services say so and run at the normal priority.
+    #[arg(long)]
+    pub realtime: bool,
     /// Output folder for trace.mcap and summary.json [default: a new folder under runs/].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -221,6 +236,18 @@ fn prepare(args: &RunArgs) -> Result<Prepared, CommandError> {
                 .to_string(),
         ));
     }
+    if args.clock == ClockMode::Sim {
+        let given = match (args.timer, args.realtime) {
+            (Some(_), _) => Some("--timer"),
+            (None, true) => Some("--realtime"),
+            (None, false) => None,
+        };
+        if let Some(flag) = given {
+            return Err(CommandError::Input(format!(
+                "{flag} applies to --clock wall only: in lockstep (--clock sim) no service waits for the wall clock"
+            )));
+        }
+    }
     args.pinned_cpu()?;
     args.split()?;
     if !(args.speed.is_finite() && args.speed > 0.0) {
@@ -361,6 +388,12 @@ fn supervise(
             .arg(args.clock.name())
             .arg("--speed")
             .arg(args.speed.to_string());
+        if args.clock == ClockMode::Wall {
+            cmd.arg("--timer").arg(args.timer.unwrap_or_default().name());
+            if args.realtime {
+                cmd.arg("--realtime");
+            }
+        }
         if rejoin {
             cmd.arg("--rejoin");
         }

@@ -54,6 +54,8 @@ impl IpcRunner {
             },
             clock: ClockMode::Sim,
             speed: 1.0,
+            timer: None,
+            realtime: false,
             out: Some(dir.join("run")),
             json: false,
             // Cases run in parallel (one per core): pinning each to the default core would

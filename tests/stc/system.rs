@@ -341,6 +341,9 @@ fn invalid_input_exits_2_before_anything_starts() {
         vec!["--preset".into(), "no-such-preset".into()],
         vec!["--trigger".into(), "periodic:0".into()],
         vec!["--speed".into(), "-3".into()],
+        vec!["--clock".into(), "wall".into(), "--timer".into(), "fast".into()],
+        vec!["--timer".into(), "sleep".into()],
+        vec!["--realtime".into()],
     ];
     for extra in cases {
         let mut args = vec!["run".to_string(), "--out".into(), out.to_string_lossy().into()];
@@ -417,8 +420,9 @@ fn a_wall_clock_run_at_speed_20_reports_its_lateness() {
 
 #[test]
 fn a_periodic_wall_clock_run_keeps_its_grid_and_makes_every_update() {
-    // 80 s at 100 ms in 2 s: however late the robot samples, update k is scheduled at
-    // k × 100 ms (never 100 ms after the late sample), so none is lost to drift.
+    // 80 s at 10 ms in 10 s, with the default timer: however late the robot samples, update k
+    // is scheduled at k × 10 ms (never 10 ms after the late sample), and waiting for it never
+    // makes an update more or fewer.
     let dir = tempfile::tempdir().unwrap();
     let out: PathBuf = dir.path().join("wall");
     let run = json(&output(&[
@@ -426,25 +430,61 @@ fn a_periodic_wall_clock_run_keeps_its_grid_and_makes_every_update() {
         "--preset",
         "paper-track",
         "--trigger",
-        "periodic:0.1",
+        "periodic:0.01",
         "--clock",
         "wall",
         "--speed",
-        "40",
+        "8",
         "--out",
         &out.to_string_lossy(),
         "--json",
     ]));
-    assert_eq!(run["updates"].as_u64().unwrap(), 800, "{}", run["lateness"]);
+    assert_eq!(run["updates"].as_u64().unwrap(), 8_000, "{}", run["lateness"]);
+    assert_eq!(run["lateness"]["updates"].as_u64().unwrap(), 7_999);
     let times = run["update_times_ns"].as_array().unwrap();
     for (k, t) in times.iter().enumerate() {
         let t = t.as_i64().unwrap();
         assert!(
-            t >= k as i64 * 100_000_000,
+            t >= k as i64 * 10_000_000,
             "update {k} sampled at {t} ns, before its grid point"
         );
     }
 }
+
+#[test]
+fn a_self_triggered_wall_clock_run_makes_about_its_simulated_updates() {
+    // paper-experiment (Lyapunov rule) at 8 times real time against the same scenario in
+    // lockstep. The wall-clock run cannot be identical: each command applies when it reaches
+    // the robot, tens of microseconds (times 8 in run time) after the sample it answers,
+    // while the prediction assumes it applies at the sample, so the arrival at the 1 m
+    // switch distance needs one more update (BENCHMARKS.md, "Wall-clock lateness").
+    let sim = json(&output(&["simulate", "--preset", "paper-experiment", "--json"]));
+    let dir = tempfile::tempdir().unwrap();
+    let out: PathBuf = dir.path().join("wall");
+    let run = json(&output(&[
+        "run",
+        "--preset",
+        "paper-experiment",
+        "--clock",
+        "wall",
+        "--speed",
+        "8",
+        "--out",
+        &out.to_string_lossy(),
+        "--json",
+    ]));
+    let (expected, got) = (sim["updates"].as_i64().unwrap(), run["updates"].as_i64().unwrap());
+    assert!(
+        (got - expected).abs() <= WALL_UPDATES_TOLERANCE,
+        "{got} updates on the wall clock, {expected} simulated; lateness {}, update times {}",
+        run["lateness"],
+        run["update_times_s"]
+    );
+}
+
+/// How many updates a self-triggered wall-clock run at --speed 8 may make more or fewer than
+/// its simulation.
+const WALL_UPDATES_TOLERANCE: i64 = 3;
 
 #[test]
 fn two_runs_at_the_same_time_do_not_interfere() {

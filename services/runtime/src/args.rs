@@ -44,6 +44,12 @@ pub struct ServiceArgs {
     /// Speed-up of wall-clock mode.
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
+    /// Wall clock: how deadlines are waited for (`stc run --timer`).
+    #[arg(long, value_enum, default_value_t = crate::Timer::default())]
+    pub timer: crate::Timer,
+    /// Wall clock: the control loop's services run under `SCHED_FIFO` (`stc run --realtime`).
+    #[arg(long)]
+    pub realtime: bool,
     /// This process replaces one of the run that died mid-run (`stc run --restart`): it
     /// joins the running loop instead of waiting for `Start`, and resumes its state from
     /// what its peers hand it.

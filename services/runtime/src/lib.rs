@@ -21,7 +21,8 @@
 //!   [`SliceSubscriber`] for header + slice messages: publishers number (`header.seq`), send,
 //!   notify and count; subscribers drain and count;
 //! * [`Reactor`]: waits on several subscribers at once (an iceoryx2 `WaitSet` over their
-//!   listeners), with timeouts, sub-millisecond deadlines and SIGINT/SIGTERM handling;
+//!   listeners), with timeouts, deadlines to the microsecond ([`Timer`]) and SIGINT/SIGTERM
+//!   handling;
 //! * [`Runtime::wait_for_subscribers`] / [`Runtime::wait_for_publishers`]: the start-up
 //!   handshake that makes sure a port is connected to its expected peers before a run starts.
 
@@ -34,6 +35,7 @@ mod ports;
 mod reactor;
 pub mod runner;
 pub mod task;
+pub mod timer;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -57,6 +59,7 @@ pub use ports::{
 pub use reactor::{AttachmentKey, Reactor, ReadySet, Wake};
 pub use runner::{exit_on_error, run, Context};
 pub use task::{Input, Msg, Outbox, Rejoin, Task, TaskError};
+pub use timer::Timer;
 
 static TERMINATION: AtomicBool = AtomicBool::new(false);
 

@@ -10,6 +10,7 @@ use iceoryx2::waitset::WaitSetRunResult;
 use ipc_types::{Svc, TopicId};
 
 use crate::ports::Attachable;
+use crate::timer::{self, DeadlineTimer, Timer};
 
 /// Identifies one attachment of a [`Reactor`], as returned by [`Reactor::attach`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -102,11 +103,16 @@ struct Attachment {
 /// notification was consumed is already visible to the drain, so nothing is missed; at worst
 /// a later wake-up finds an empty subscriber.
 pub struct Reactor {
-    // Field order matters for drop: the guards borrow the waitset and the listeners, so they
-    // are dropped first (see also `Drop`).
+    // Field order matters for drop: the guards borrow the waitset, the listeners and the
+    // deadline timer, so they are dropped first (see also `Drop`).
     guards: Vec<WaitSetGuard<'static, 'static, Svc>>,
     attachments: Vec<Attachment>,
     waitset: Box<WaitSet<Svc>>,
+    timer: Timer,
+    /// With [`Timer::Timerfd`] and [`Timer::TimerfdSpin`]: the timer attached to the WaitSet.
+    deadline_timer: Option<(Box<DeadlineTimer>, WaitSetAttachmentId<Svc>)>,
+    /// The instant the deadline timer is set to, until it fires or is set again.
+    armed: Option<Instant>,
 }
 
 impl core::fmt::Debug for Reactor {
@@ -125,21 +131,45 @@ impl Reactor {
     /// robot, [`ipc_types::MAX_ROBOTS`] robots) and the run control.
     pub const CAPACITY: usize = 256;
 
-    /// How long before a deadline [`wait_until`](Self::wait_until) stops sleeping in the
-    /// `WaitSet` and spins instead.
-    pub const SPIN_WINDOW: Duration = Duration::from_millis(1);
-
-    /// An empty reactor (stops on SIGINT/SIGTERM).
+    /// An empty reactor (stops on SIGINT/SIGTERM) that waits for deadlines with the default
+    /// [`Timer`].
     pub fn new() -> Result<Self> {
+        Self::with_timer(Timer::default())
+    }
+
+    /// An empty reactor that waits for deadlines with `timer`.
+    pub fn with_timer(timer: Timer) -> Result<Self> {
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<Svc>()
             .map_err(|e| anyhow::anyhow!("creating the WaitSet: {e:?}"))?;
-        Ok(Self {
+        let mut reactor = Self {
             guards: Vec::new(),
             attachments: Vec::new(),
             waitset: Box::new(waitset),
-        })
+            timer,
+            deadline_timer: None,
+            armed: None,
+        };
+        if timer.uses_timerfd() {
+            let fd = Box::new(DeadlineTimer::new()?);
+            // SAFETY: as in `attach`: the WaitSet and the timer are boxed, owned by `self`,
+            // and every guard is dropped before either of them (`Drop`).
+            let waitset: &'static WaitSet<Svc> = unsafe { &*(reactor.waitset.as_ref() as *const _) };
+            let fd_ref: &'static DeadlineTimer = unsafe { &*(fd.as_ref() as *const _) };
+            let guard = waitset
+                .attach_notification(fd_ref)
+                .map_err(|e| anyhow::anyhow!("attaching the deadline timer: {e:?}"))?;
+            let id = WaitSetAttachmentId::from_guard(&guard);
+            reactor.guards.push(guard);
+            reactor.deadline_timer = Some((fd, id));
+        }
+        Ok(reactor)
+    }
+
+    /// How this reactor waits for deadlines.
+    pub fn timer(&self) -> Timer {
+        self.timer
     }
 
     /// Attaches a subscriber's listener; the returned key identifies it in [`Wake::Ready`].
@@ -234,36 +264,66 @@ impl Reactor {
         }
     }
 
-    /// Like [`wait`](Self::wait) but until an absolute instant, with sub-millisecond precision.
-    ///
-    /// The `WaitSet` (epoll) rounds timeouts up to whole milliseconds and wakes late by the
-    /// scheduler's latency, so this sleeps in the `WaitSet` only until about
-    /// [`SPIN_WINDOW`](Self::SPIN_WINDOW) (≤ 2 ms) before `deadline`, then spins, polling the
-    /// `WaitSet` with a zero timeout so that messages and signals are still reported at once.
-    /// Returns [`Wake::Timeout`] no earlier than `deadline`.
+    /// Like [`wait`](Self::wait) but until an absolute instant, with sub-millisecond precision,
+    /// by the reactor's [`Timer`]; messages and signals that come while it waits are reported
+    /// at once (with [`Timer::Sleep`] and [`Timer::SleepSpin`], those of its last 1–2 ms when
+    /// the sleep ends). Returns [`Wake::Timeout`] no earlier than `deadline`.
     pub fn wait_until(&mut self, deadline: Instant) -> Result<Wake> {
+        let spin = self.timer.spin();
         loop {
             let now = Instant::now();
             if now >= deadline {
                 return Ok(Wake::Timeout);
             }
             let remaining = deadline - now;
-            // Whole milliseconds that end at least SPIN_WINDOW before the deadline.
-            let sleep_ms = remaining.saturating_sub(Self::SPIN_WINDOW).as_millis() as u64;
-            let timeout = Duration::from_millis(sleep_ms);
-            match self.wait_once(timeout)? {
-                None | Some(Wake::Timeout) => {
-                    if sleep_ms == 0 {
-                        std::hint::spin_loop();
+            let wake = if remaining <= spin {
+                // The last stretch: poll the WaitSet without waiting.
+                let wake = self.wait_once(Duration::ZERO)?;
+                std::hint::spin_loop();
+                wake
+            } else {
+                let until = deadline - spin;
+                match self.timer {
+                    Timer::Waitset => self.wait_once(whole_ms(until - now))?,
+                    Timer::Sleep | Timer::SleepSpin => {
+                        // The WaitSet for whole milliseconds that end at least 1 ms before
+                        // `until`, then an absolute sleep to it.
+                        match whole_ms((until - now).saturating_sub(Duration::from_millis(1))) {
+                            ms if ms.is_zero() => {
+                                timer::sleep_until(until);
+                                self.wait_once(Duration::ZERO)?
+                            }
+                            ms => self.wait_once(ms)?,
+                        }
+                    }
+                    Timer::Timerfd | Timer::TimerfdSpin => {
+                        self.arm(until)?;
+                        self.wait_once(Duration::MAX)?
                     }
                 }
+            };
+            match wake {
+                None | Some(Wake::Timeout) => {}
                 Some(wake) => return Ok(wake),
             }
         }
     }
 
+    /// Sets the deadline timer to `at` (once per instant).
+    fn arm(&mut self, at: Instant) -> Result<()> {
+        if self.armed != Some(at) {
+            let (fd, _) = self
+                .deadline_timer
+                .as_ref()
+                .context("a timerfd timer without its timer")?;
+            fd.arm(at)?;
+            self.armed = Some(at);
+        }
+        Ok(())
+    }
+
     /// One `WaitSet` call. `None` means interrupted by a signal that is not a termination
-    /// request.
+    /// request, or woken by the deadline timer alone.
     fn wait_once(&mut self, timeout: Duration) -> Result<Option<Wake>> {
         if self.attachments.is_empty() {
             bail!("Reactor::wait with nothing attached would never wake");
@@ -273,6 +333,8 @@ impl Reactor {
         }
         let mut fired = ReadySet::default();
         let attachments = &self.attachments;
+        let deadline_timer = self.deadline_timer.as_ref();
+        let mut timer_fired = false;
         let mut callback_error = None;
         let result = self
             .waitset
@@ -288,6 +350,9 @@ impl Reactor {
                             ));
                             return CallbackProgression::Stop;
                         }
+                    } else if let Some((fd, _)) = deadline_timer.filter(|(_, t)| *t == id) {
+                        fd.clear();
+                        timer_fired = true;
                     }
                     CallbackProgression::Continue
                 },
@@ -297,6 +362,9 @@ impl Reactor {
         if let Some(e) = callback_error {
             return Err(e);
         }
+        if timer_fired {
+            self.armed = None;
+        }
         Ok(match result {
             WaitSetRunResult::TerminationRequest => {
                 crate::note_termination();
@@ -304,10 +372,13 @@ impl Reactor {
             }
             WaitSetRunResult::Interrupt => None,
             WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => {
-                if fired.is_empty() {
-                    Some(Wake::Timeout)
-                } else {
+                if !fired.is_empty() {
                     Some(Wake::Ready(fired))
+                } else if timer_fired {
+                    // Only the deadline timer: the caller looks at the time again.
+                    None
+                } else {
+                    Some(Wake::Timeout)
                 }
             }
         })
@@ -319,4 +390,9 @@ impl Drop for Reactor {
         // Detach before the listeners and the WaitSet go away.
         self.guards.clear();
     }
+}
+
+/// `d` rounded down to whole milliseconds (what the `WaitSet` waits without rounding up).
+fn whole_ms(d: Duration) -> Duration {
+    Duration::from_millis(d.as_millis() as u64)
 }

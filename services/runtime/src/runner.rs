@@ -434,7 +434,7 @@ pub fn run<T: Task>(
     let rt = Runtime::new(&format!("stc-{name}-{}", ctx.ns.run_id), ctx.ns.clone())?;
     let status = rt.publisher::<Status>()?;
     let mut control = rt.subscriber::<RunControl>()?;
-    let mut reactor = Reactor::new()?;
+    let mut reactor = Reactor::with_timer(ctx.args.timer)?;
     reactor.attach(&control)?;
     // Every subscription of the declaration, per robot (once for the run's topics), and the
     // attachments of those that wake the task.
@@ -494,6 +494,9 @@ pub fn run<T: Task>(
         done_announced: false,
     };
     life.announce(ServiceState::Ready, 0)?;
+    if ctx.clock() == ClockMode::Wall {
+        wall_clock_scheduling(&ctx, &name);
+    }
     let mut task = make(&ctx)?;
     // Input from outside iceoryx2 (the link bridge's Zenoh side) wakes the loop through a
     // listener of the task's own.
@@ -680,6 +683,30 @@ pub fn run<T: Task>(
         tracing::warn!("{name}: {} messages rejected", life.rejected);
     }
     Ok(())
+}
+
+/// On the wall clock: a timer slack of 1 ns for this thread (a sleep of a normal thread is
+/// otherwise up to 50 µs late), and with `--realtime` `SCHED_FIFO`, the background services
+/// below the loop's. Set before the task is built, so that the threads it starts (the
+/// monitor's trace writer, the bridge's Zenoh runtime) inherit it.
+fn wall_clock_scheduling(ctx: &Context, name: &str) {
+    use crate::timer::{BACKGROUND_REALTIME_PRIORITY, REALTIME_PRIORITY};
+    if let Err(e) = crate::timer::precise_timer_slack() {
+        tracing::debug!("{name}: cannot lower its timer slack: {e}");
+    }
+    if ctx.args.realtime {
+        let priority = if ctx.process.spec.background {
+            BACKGROUND_REALTIME_PRIORITY
+        } else {
+            REALTIME_PRIORITY
+        };
+        match crate::timer::set_realtime(priority) {
+            Ok(()) => tracing::debug!("{name}: SCHED_FIFO, priority {priority}"),
+            Err(e) => {
+                tracing::warn!("{name}: --realtime: SCHED_FIFO refused ({e}); it runs at the normal priority")
+            }
+        }
+    }
 }
 
 /// The simulated instant a message becomes known to its receiver.

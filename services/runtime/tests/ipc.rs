@@ -12,13 +12,14 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Result};
+use clap::ValueEnum;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use ipc_types::{
     Command, GroundTruthHeader, Header, Measurement, Namespace, PlanHeader, PlanSegmentWire, PoseSampleWire,
     Svc, TopicId, ViewHeader, ViewItem,
 };
-use stc_runtime::{Reactor, Runtime, Wake};
+use stc_runtime::{Reactor, Runtime, Timer, Wake};
 
 const CONNECT: Duration = Duration::from_secs(10);
 const STALL: Duration = Duration::from_secs(10);
@@ -341,60 +342,96 @@ fn the_view_never_blocks_its_publisher_and_keeps_the_newest_frames() {
 }
 
 #[test]
-fn deadline_wait_is_not_early_and_close() {
+fn deadline_wait_is_not_early_and_close_with_every_timer() {
     let ns = unique_ns("deadline");
     let rt = Runtime::new("test-deadline", ns).unwrap();
     let s = rt.subscriber::<Command>().unwrap();
-    let mut reactor = Reactor::new().unwrap();
-    reactor.attach(&s).unwrap();
-
-    let mut late = Vec::new();
-    for offset_us in [300u64, 1_500, 2_700, 5_300, 12_700, 300, 900, 4_100] {
-        let deadline = Instant::now() + Duration::from_micros(offset_us);
-        let wake = reactor.wait_until(deadline).unwrap();
-        let now = Instant::now();
-        assert_eq!(wake, Wake::Timeout);
-        assert!(now >= deadline, "woke {:?} early", deadline - now);
-        let lateness = now - deadline;
-        assert!(lateness < Duration::from_millis(20), "{lateness:?} late");
-        late.push(lateness);
+    for timer in Timer::value_variants().iter().copied() {
+        let mut reactor = Reactor::with_timer(timer).unwrap();
+        reactor.attach(&s).unwrap();
+        let mut late = Vec::new();
+        for offset_us in [300u64, 1_500, 2_700, 5_300, 12_700, 300, 900, 4_100] {
+            let deadline = Instant::now() + Duration::from_micros(offset_us);
+            let wake = reactor.wait_until(deadline).unwrap();
+            let now = Instant::now();
+            assert_eq!(wake, Wake::Timeout, "{timer:?}");
+            assert!(now >= deadline, "{timer:?}: woke {:?} early", deadline - now);
+            let lateness = now - deadline;
+            assert!(
+                lateness < Duration::from_millis(20),
+                "{timer:?}: {lateness:?} late"
+            );
+            late.push(lateness);
+        }
+        // A deadline in the past returns at once.
+        assert_eq!(reactor.wait_until(Instant::now()).unwrap(), Wake::Timeout);
+        // A plain timeout, also after a deadline timer was set and not waited for.
+        let t0 = Instant::now();
+        assert_eq!(
+            reactor.wait(Some(Duration::from_millis(3))).unwrap(),
+            Wake::Timeout
+        );
+        assert!(t0.elapsed() >= Duration::from_millis(3));
+        let max = *late.iter().max().unwrap();
+        eprintln!(
+            "deadline wait, {}: median lateness {:?}, max {max:?}",
+            timer.name(),
+            median(&mut late),
+        );
     }
-    // A deadline in the past returns at once.
-    assert_eq!(reactor.wait_until(Instant::now()).unwrap(), Wake::Timeout);
-    // A plain timeout.
-    let t0 = Instant::now();
-    assert_eq!(
-        reactor.wait(Some(Duration::from_millis(3))).unwrap(),
-        Wake::Timeout
-    );
-    assert!(t0.elapsed() >= Duration::from_millis(3));
-    eprintln!(
-        "deadline wait: median lateness {:?}, max {:?}",
-        median(&mut late),
-        late.last().unwrap()
-    );
 }
 
 #[test]
-fn deadline_wait_still_reports_messages() {
-    let ns = unique_ns("deadline-msg");
-    let rt = Runtime::new("test-deadline-msg", ns).unwrap();
-    let mut s = rt.subscriber::<Command>().unwrap();
-    let mut p = rt.publisher::<Command>().unwrap();
-    let mut reactor = Reactor::new().unwrap();
-    let key = reactor.attach(&s).unwrap();
-    assert!(rt.wait_for_subscribers(&p, 1, CONNECT).unwrap());
-    p.publish(Command::default()).unwrap();
-    let wake = reactor
-        .wait_until(Instant::now() + Duration::from_secs(5))
-        .unwrap();
-    assert!(wake.has(key), "{wake:?}");
-    assert_eq!(s.try_recv().unwrap().unwrap().header.seq, 1);
-    // Notifications were consumed: the next wait times out.
-    assert_eq!(
-        reactor.wait(Some(Duration::from_millis(2))).unwrap(),
-        Wake::Timeout
-    );
+fn deadline_wait_still_reports_messages_with_every_timer() {
+    for timer in Timer::value_variants().iter().copied() {
+        let ns = unique_ns(&format!("deadline-msg-{}", timer.name()));
+        let rt = Runtime::new("test-deadline-msg", ns).unwrap();
+        let mut s = rt.subscriber::<Command>().unwrap();
+        let mut p = rt.publisher::<Command>().unwrap();
+        let mut reactor = Reactor::with_timer(timer).unwrap();
+        let key = reactor.attach(&s).unwrap();
+        assert!(rt.wait_for_subscribers(&p, 1, CONNECT).unwrap());
+        p.publish(Command::default()).unwrap();
+        let wake = reactor
+            .wait_until(Instant::now() + Duration::from_secs(5))
+            .unwrap();
+        assert!(wake.has(key), "{timer:?}: {wake:?}");
+        assert_eq!(s.try_recv().unwrap().unwrap().header.seq, 1);
+        // Notifications were consumed: the next wait times out.
+        assert_eq!(
+            reactor.wait(Some(Duration::from_millis(2))).unwrap(),
+            Wake::Timeout
+        );
+        // A message published by another process while the wait is under way ends it long
+        // before its deadline.
+        let ns_p = rt.namespace().clone();
+        let publisher = thread::spawn(move || -> Result<()> {
+            let rt = Runtime::new("test-deadline-msg-pub", ns_p)?;
+            let mut p = rt.publisher::<Command>()?;
+            assert!(rt.wait_for_subscribers(&p, 1, CONNECT)?);
+            thread::sleep(Duration::from_millis(50));
+            p.publish(Command::default())?;
+            // Keep the publisher (and its data segment) until the subscriber has read.
+            thread::sleep(Duration::from_millis(500));
+            Ok(())
+        });
+        let t0 = Instant::now();
+        let deadline = t0 + Duration::from_secs(3);
+        let wake = loop {
+            match reactor.wait_until(deadline).unwrap() {
+                // A notification of the publisher's connection, before its message.
+                Wake::Ready(_) if s.try_recv().unwrap().is_none() => continue,
+                wake => break wake,
+            }
+        };
+        assert!(matches!(wake, Wake::Ready(_)), "{timer:?}: {wake:?}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(1),
+            "{timer:?}: the message was reported {:?} after the wait began",
+            t0.elapsed()
+        );
+        publisher.join().unwrap().unwrap();
+    }
 }
 
 #[test]
