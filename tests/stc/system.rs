@@ -422,7 +422,8 @@ fn a_wall_clock_run_at_speed_20_reports_its_lateness() {
 fn a_periodic_wall_clock_run_keeps_its_grid_and_makes_every_update() {
     // 80 s at 10 ms in 10 s, with the default timer: however late the robot samples, update k
     // is scheduled at k × 10 ms (never 10 ms after the late sample), and waiting for it never
-    // makes an update more or fewer.
+    // makes an update more or fewer. Under SCHED_FIFO (where permitted): on a loaded machine
+    // a normal process's last sample can come after the horizon (one update fewer).
     let dir = tempfile::tempdir().unwrap();
     let out: PathBuf = dir.path().join("wall");
     let run = json(&output(&[
@@ -435,6 +436,7 @@ fn a_periodic_wall_clock_run_keeps_its_grid_and_makes_every_update() {
         "wall",
         "--speed",
         "8",
+        "--realtime",
         "--out",
         &out.to_string_lossy(),
         "--json",
@@ -452,12 +454,24 @@ fn a_periodic_wall_clock_run_keeps_its_grid_and_makes_every_update() {
 }
 
 #[test]
-fn a_self_triggered_wall_clock_run_makes_about_its_simulated_updates() {
+fn a_self_triggered_wall_clock_run_makes_about_its_simulated_updates_while_the_path_moves() {
     // paper-experiment (Lyapunov rule) at 8 times real time against the same scenario in
     // lockstep. The wall-clock run cannot be identical: each command applies when it reaches
     // the robot, tens of microseconds (times 8 in run time) after the sample it answers,
-    // while the prediction assumes it applies at the sample, so the arrival at the 1 m
-    // switch distance needs one more update (BENCHMARKS.md, "Wall-clock lateness").
+    // while the prediction assumes it applies at the sample, so the robot is a few
+    // centimetres short of the 1 m switch distance at the predicted arrival and needs one
+    // more update. Counted while the path moves: once the eight has ended (67.6 s) and the
+    // reference stands still, the rule fires every few milliseconds from some states and not
+    // from others, in the simulator too (start 1 cm further away: 623 updates instead of 33;
+    // BENCHMARKS.md, "Wall-clock lateness").
+    let before_end = |run: &serde_json::Value| {
+        run["update_times_s"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|t| t.as_f64().unwrap() < PATH_ENDS_S)
+            .count() as i64
+    };
     let sim = json(&output(&["simulate", "--preset", "paper-experiment", "--json"]));
     let dir = tempfile::tempdir().unwrap();
     let out: PathBuf = dir.path().join("wall");
@@ -473,18 +487,21 @@ fn a_self_triggered_wall_clock_run_makes_about_its_simulated_updates() {
         &out.to_string_lossy(),
         "--json",
     ]));
-    let (expected, got) = (sim["updates"].as_i64().unwrap(), run["updates"].as_i64().unwrap());
+    let (expected, got) = (before_end(&sim), before_end(&run));
     assert!(
         (got - expected).abs() <= WALL_UPDATES_TOLERANCE,
-        "{got} updates on the wall clock, {expected} simulated; lateness {}, update times {}",
+        "{got} updates before {PATH_ENDS_S} s on the wall clock, {expected} simulated; lateness {}, update times {}",
         run["lateness"],
         run["update_times_s"]
     );
 }
 
 /// How many updates a self-triggered wall-clock run at --speed 8 may make more or fewer than
-/// its simulation.
-const WALL_UPDATES_TOLERANCE: i64 = 3;
+/// its simulation while the path moves (measured: 0 or 1 more, from the arrival).
+const WALL_UPDATES_TOLERANCE: i64 = 2;
+
+/// A little before paper-experiment's eight ends (the switch at 4.8 s, then 62.8 s).
+const PATH_ENDS_S: f64 = 67.0;
 
 #[test]
 fn two_runs_at_the_same_time_do_not_interfere() {
