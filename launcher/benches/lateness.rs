@@ -157,6 +157,24 @@ fn measure(title: &str, configs: &[(String, Vec<String>)], runs: usize, run: imp
     }
 }
 
+/// `base` with each `--timer` and, where asked, `--realtime`.
+fn timers(base: &[&str], which: &[(&str, bool)]) -> Vec<(String, Vec<String>)> {
+    which
+        .iter()
+        .map(|&(timer, realtime)| {
+            let mut args: Vec<&str> = base.to_vec();
+            args.extend(["--timer", timer]);
+            if realtime {
+                args.push("--realtime");
+            }
+            config(
+                &format!("{timer}{}", if realtime { " --realtime" } else { "" }),
+                &args,
+            )
+        })
+        .collect()
+}
+
 fn config(name: &str, args: &[&str]) -> (String, Vec<String>) {
     (name.to_string(), args.iter().map(|s| s.to_string()).collect())
 }
@@ -181,18 +199,11 @@ fn main() {
             "--speed",
             "4",
         ];
-        let mut configs = Vec::new();
-        for realtime in [false, true] {
-            for timer in TIMERS {
-                let mut args: Vec<&str> = base.to_vec();
-                args.extend(["--timer", timer]);
-                if realtime {
-                    args.push("--realtime");
-                }
-                let name = format!("{timer}{}", if realtime { " --realtime" } else { "" });
-                configs.push(config(&name, &args));
-            }
-        }
+        let which: Vec<(&str, bool)> = [false, true]
+            .into_iter()
+            .flat_map(|realtime| TIMERS.map(|timer| (timer, realtime)))
+            .collect();
+        let mut configs = timers(&base, &which);
         let last = (cpus - 1).to_string();
         for timer in ["timerfd-spin", "sleep-spin"] {
             let mut args: Vec<&str> = base.to_vec();
@@ -208,24 +219,14 @@ fn main() {
     }
     if on("real") {
         let base = ["--preset", "paper-experiment", "--speed", "1"];
-        let configs: Vec<_> = [
-            ("waitset", false),
-            ("timerfd-spin", false),
-            ("timerfd-spin", true),
-        ]
-        .into_iter()
-        .map(|(timer, realtime)| {
-            let mut args: Vec<&str> = base.to_vec();
-            args.extend(["--timer", timer]);
-            if realtime {
-                args.push("--realtime");
-            }
-            config(
-                &format!("{timer}{}", if realtime { " --realtime" } else { "" }),
-                &args,
-            )
-        })
-        .collect();
+        let configs = timers(
+            &base,
+            &[
+                ("waitset", false),
+                ("timerfd-spin", false),
+                ("timerfd-spin", true),
+            ],
+        );
         measure(
             "paper-experiment, --clock wall --speed 1 (real time)",
             &configs,
@@ -235,27 +236,15 @@ fn main() {
     }
     if on("split") {
         let base = ["--preset", "paper-experiment", "--speed", "4"];
-        let configs: Vec<_> = [("waitset", false), ("timerfd-spin", true)]
-            .into_iter()
-            .map(|(timer, realtime)| {
-                let mut args: Vec<&str> = base.to_vec();
-                args.extend(["--timer", timer]);
-                if realtime {
-                    args.push("--realtime");
-                }
-                config(
-                    &format!("{timer}{}", if realtime { " --realtime" } else { "" }),
-                    &args,
-                )
-            })
-            .collect();
+        let configs = timers(&base, &[("waitset", false), ("timerfd-spin", true)]);
         measure(
             "paper-experiment, --clock wall --speed 4, split over two hosts (Zenoh, 127.0.0.1)",
             &configs,
             runs,
             |a| two_hosts(dir.path(), a),
         );
-        let one: Vec<_> = configs.clone();
-        measure("the same on one host", &one, runs, |a| one_host(dir.path(), a));
+        measure("the same on one host", &configs, runs, |a| {
+            one_host(dir.path(), a)
+        });
     }
 }

@@ -382,22 +382,21 @@ fn invalid_input_exits_2_before_anything_starts() {
     assert_eq!(std::fs::read(done.join("trace.mcap")).unwrap(), before);
 }
 
+/// `stc run --clock wall --speed SPEED ARGS… --json` into a new folder `out`: its summary.
+fn wall_run(out: &Path, speed: &str, args: &[&str]) -> Value {
+    let out = out.to_string_lossy();
+    let mut all = vec![
+        "run", "--clock", "wall", "--speed", speed, "--out", &out, "--json",
+    ];
+    all.extend_from_slice(args);
+    json(&output(&all))
+}
+
 #[test]
 fn a_wall_clock_run_at_speed_20_reports_its_lateness() {
     let dir = tempfile::tempdir().unwrap();
     let out: PathBuf = dir.path().join("wall");
-    let run = json(&output(&[
-        "run",
-        "--preset",
-        "paper-experiment",
-        "--clock",
-        "wall",
-        "--speed",
-        "20",
-        "--out",
-        &out.to_string_lossy(),
-        "--json",
-    ]));
+    let run = wall_run(&out, "20", &["--preset", "paper-experiment"]);
     assert_eq!(run["clock"], "wall");
     let lateness = &run["lateness"];
     let updates = run["updates"].as_u64().unwrap();
@@ -426,21 +425,17 @@ fn a_periodic_wall_clock_run_keeps_its_grid_and_makes_every_update() {
     // a normal process's last sample can come after the horizon (one update fewer).
     let dir = tempfile::tempdir().unwrap();
     let out: PathBuf = dir.path().join("wall");
-    let run = json(&output(&[
-        "run",
-        "--preset",
-        "paper-track",
-        "--trigger",
-        "periodic:0.01",
-        "--clock",
-        "wall",
-        "--speed",
+    let run = wall_run(
+        &out,
         "8",
-        "--realtime",
-        "--out",
-        &out.to_string_lossy(),
-        "--json",
-    ]));
+        &[
+            "--preset",
+            "paper-track",
+            "--trigger",
+            "periodic:0.01",
+            "--realtime",
+        ],
+    );
     assert_eq!(run["updates"].as_u64().unwrap(), 8_000, "{}", run["lateness"]);
     assert_eq!(run["lateness"]["updates"].as_u64().unwrap(), 7_999);
     let times = run["update_times_ns"].as_array().unwrap();
@@ -458,9 +453,8 @@ fn a_self_triggered_wall_clock_run_makes_about_its_simulated_updates_while_the_p
     // paper-experiment (Lyapunov rule) at 8 times real time against the same scenario in
     // lockstep. The wall-clock run cannot be identical: each command applies when it reaches
     // the robot, tens of microseconds (times 8 in run time) after the sample it answers,
-    // while the prediction assumes it applies at the sample, so the robot is a few
-    // centimetres short of the 1 m switch distance at the predicted arrival and needs one
-    // more update. Counted while the path moves: once the eight has ended (67.6 s) and the
+    // while the prediction assumes it applies at the sample: the runs measured made one
+    // more arrival update at the 1 m switch distance. Counted while the path moves: once the eight has ended (67.6 s) and the
     // reference stands still, the rule fires every few milliseconds from some states and not
     // from others, in the simulator too (start 1 cm further away: 623 updates instead of 33;
     // BENCHMARKS.md, "Wall-clock lateness").
@@ -474,19 +468,7 @@ fn a_self_triggered_wall_clock_run_makes_about_its_simulated_updates_while_the_p
     };
     let sim = json(&output(&["simulate", "--preset", "paper-experiment", "--json"]));
     let dir = tempfile::tempdir().unwrap();
-    let out: PathBuf = dir.path().join("wall");
-    let run = json(&output(&[
-        "run",
-        "--preset",
-        "paper-experiment",
-        "--clock",
-        "wall",
-        "--speed",
-        "8",
-        "--out",
-        &out.to_string_lossy(),
-        "--json",
-    ]));
+    let run = wall_run(&dir.path().join("wall"), "8", &["--preset", "paper-experiment"]);
     let (expected, got) = (before_end(&sim), before_end(&run));
     assert!(
         (got - expected).abs() <= WALL_UPDATES_TOLERANCE,
