@@ -32,7 +32,7 @@ pub enum Timer {
 }
 
 /// How long before a deadline the `-spin` timers stop sleeping and spin: a thread woken by a
-/// timer in this VM runs 50–80 µs late at the median and up to a few hundred µs later
+/// timer in this VM runs 50–90 µs late at the median under load, milliseconds at worst
 /// (BENCHMARKS.md, "Wall-clock lateness"); 100 µs left the p99 at 3 times that of 200 µs.
 pub const SPIN: Duration = Duration::from_micros(300);
 
