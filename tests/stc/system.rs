@@ -341,6 +341,9 @@ fn invalid_input_exits_2_before_anything_starts() {
         vec!["--preset".into(), "no-such-preset".into()],
         vec!["--trigger".into(), "periodic:0".into()],
         vec!["--speed".into(), "-3".into()],
+        vec!["--clock".into(), "wall".into(), "--timer".into(), "fast".into()],
+        vec!["--timer".into(), "sleep".into()],
+        vec!["--realtime".into()],
     ];
     for extra in cases {
         let mut args = vec!["run".to_string(), "--out".into(), out.to_string_lossy().into()];
@@ -379,22 +382,21 @@ fn invalid_input_exits_2_before_anything_starts() {
     assert_eq!(std::fs::read(done.join("trace.mcap")).unwrap(), before);
 }
 
+/// `stc run --clock wall --speed SPEED ARGS… --json` into a new folder `out`: its summary.
+fn wall_run(out: &Path, speed: &str, args: &[&str]) -> Value {
+    let out = out.to_string_lossy();
+    let mut all = vec![
+        "run", "--clock", "wall", "--speed", speed, "--out", &out, "--json",
+    ];
+    all.extend_from_slice(args);
+    json(&output(&all))
+}
+
 #[test]
 fn a_wall_clock_run_at_speed_20_reports_its_lateness() {
     let dir = tempfile::tempdir().unwrap();
     let out: PathBuf = dir.path().join("wall");
-    let run = json(&output(&[
-        "run",
-        "--preset",
-        "paper-experiment",
-        "--clock",
-        "wall",
-        "--speed",
-        "20",
-        "--out",
-        &out.to_string_lossy(),
-        "--json",
-    ]));
+    let run = wall_run(&out, "20", &["--preset", "paper-experiment"]);
     assert_eq!(run["clock"], "wall");
     let lateness = &run["lateness"];
     let updates = run["updates"].as_u64().unwrap();
@@ -417,34 +419,71 @@ fn a_wall_clock_run_at_speed_20_reports_its_lateness() {
 
 #[test]
 fn a_periodic_wall_clock_run_keeps_its_grid_and_makes_every_update() {
-    // 80 s at 100 ms in 2 s: however late the robot samples, update k is scheduled at
-    // k × 100 ms (never 100 ms after the late sample), so none is lost to drift.
+    // 80 s at 10 ms in 10 s, with the default timer: however late the robot samples, update k
+    // is scheduled at k × 10 ms (never 10 ms after the late sample), and waiting for it never
+    // makes an update more or fewer. Under SCHED_FIFO (where permitted): on a loaded machine
+    // a normal process's last sample can come after the horizon (one update fewer).
     let dir = tempfile::tempdir().unwrap();
     let out: PathBuf = dir.path().join("wall");
-    let run = json(&output(&[
-        "run",
-        "--preset",
-        "paper-track",
-        "--trigger",
-        "periodic:0.1",
-        "--clock",
-        "wall",
-        "--speed",
-        "40",
-        "--out",
-        &out.to_string_lossy(),
-        "--json",
-    ]));
-    assert_eq!(run["updates"].as_u64().unwrap(), 800, "{}", run["lateness"]);
+    let run = wall_run(
+        &out,
+        "8",
+        &[
+            "--preset",
+            "paper-track",
+            "--trigger",
+            "periodic:0.01",
+            "--realtime",
+        ],
+    );
+    assert_eq!(run["updates"].as_u64().unwrap(), 8_000, "{}", run["lateness"]);
+    assert_eq!(run["lateness"]["updates"].as_u64().unwrap(), 7_999);
     let times = run["update_times_ns"].as_array().unwrap();
     for (k, t) in times.iter().enumerate() {
         let t = t.as_i64().unwrap();
         assert!(
-            t >= k as i64 * 100_000_000,
+            t >= k as i64 * 10_000_000,
             "update {k} sampled at {t} ns, before its grid point"
         );
     }
 }
+
+#[test]
+fn a_self_triggered_wall_clock_run_makes_about_its_simulated_updates_while_the_path_moves() {
+    // paper-experiment (Lyapunov rule) at 8 times real time against the same scenario in
+    // lockstep. The wall-clock run cannot be identical: each command applies when it reaches
+    // the robot, tens of microseconds (times 8 in run time) after the sample it answers,
+    // while the prediction assumes it applies at the sample: the runs measured made one
+    // more arrival update at the 1 m switch distance. Counted while the path moves: once the eight has ended (67.6 s) and the
+    // reference stands still, the rule fires every few milliseconds from some states and not
+    // from others, in the simulator too (start 1 cm further away: 623 updates instead of 33;
+    // BENCHMARKS.md, "Wall-clock lateness").
+    let before_end = |run: &serde_json::Value| {
+        run["update_times_s"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|t| t.as_f64().unwrap() < PATH_ENDS_S)
+            .count() as i64
+    };
+    let sim = json(&output(&["simulate", "--preset", "paper-experiment", "--json"]));
+    let dir = tempfile::tempdir().unwrap();
+    let run = wall_run(&dir.path().join("wall"), "8", &["--preset", "paper-experiment"]);
+    let (expected, got) = (before_end(&sim), before_end(&run));
+    assert!(
+        (got - expected).abs() <= WALL_UPDATES_TOLERANCE,
+        "{got} updates before {PATH_ENDS_S} s on the wall clock, {expected} simulated; lateness {}, update times {}",
+        run["lateness"],
+        run["update_times_s"]
+    );
+}
+
+/// How many updates a self-triggered wall-clock run at --speed 8 may make more or fewer than
+/// its simulation while the path moves (measured: 0 or 1 more, from the arrival).
+const WALL_UPDATES_TOLERANCE: i64 = 2;
+
+/// A little before paper-experiment's eight ends (the switch at 4.8 s, then 62.8 s).
+const PATH_ENDS_S: f64 = 67.0;
 
 #[test]
 fn two_runs_at_the_same_time_do_not_interfere() {

@@ -435,7 +435,7 @@ pub fn run<T: Task>(
     let rt = Runtime::new(&format!("stc-{name}-{}", ctx.ns.run_id), ctx.ns.clone())?;
     let status = rt.publisher::<Status>()?;
     let mut control = rt.subscriber::<RunControl>()?;
-    let mut reactor = Reactor::new()?;
+    let mut reactor = Reactor::with_timer(ctx.args.timer)?;
     reactor.attach(&control)?;
     // Every subscription of the declaration, per robot (once for the run's topics), and the
     // attachments of those that wake the task.
@@ -494,6 +494,11 @@ pub fn run<T: Task>(
         rejected: 0,
         done_announced: false,
     };
+    // Before the task, so that a thread it starts (the monitor's trace writer) inherits the
+    // wall clock's scheduling.
+    if ctx.clock() == ClockMode::Wall {
+        wall_clock_scheduling(&ctx, &name);
+    }
     // The task is built before Ready: the launcher pins each service's threads when all are
     // Ready, and a thread the task starts (the monitor's trace writer) must exist by then to
     // be moved off the loop's core (else it inherits the main thread's pin to it).
@@ -684,6 +689,30 @@ pub fn run<T: Task>(
         tracing::warn!("{name}: {} messages rejected", life.rejected);
     }
     Ok(())
+}
+
+/// On the wall clock: a timer slack of 1 ns for this thread (a sleep of a normal thread is
+/// otherwise up to 50 µs late), and with `--realtime` `SCHED_FIFO`, the background services
+/// below the loop's. Set before the task is built, so that the threads it starts (the
+/// monitor's trace writer, the bridge's Zenoh runtime) inherit it.
+fn wall_clock_scheduling(ctx: &Context, name: &str) {
+    use crate::timer::{BACKGROUND_REALTIME_PRIORITY, REALTIME_PRIORITY};
+    if let Err(e) = crate::timer::precise_timer_slack() {
+        tracing::debug!("{name}: cannot lower its timer slack: {e}");
+    }
+    if ctx.args.realtime {
+        let priority = if ctx.process.spec.background {
+            BACKGROUND_REALTIME_PRIORITY
+        } else {
+            REALTIME_PRIORITY
+        };
+        match crate::timer::set_realtime(priority) {
+            Ok(()) => tracing::debug!("{name}: SCHED_FIFO, priority {priority}"),
+            Err(e) => {
+                tracing::warn!("{name}: --realtime: SCHED_FIFO refused ({e}); it runs at the normal priority")
+            }
+        }
+    }
 }
 
 /// The simulated instant a message becomes known to its receiver.
