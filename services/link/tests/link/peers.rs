@@ -161,7 +161,17 @@ fn frames_cross_in_order_wake_the_consumer_and_are_sequence_checked() {
     }
     // The warm-up frames were "missed" by this fresh receiver: counted, not refused.
     assert_eq!(rx.stats().seq.missing, warmup);
-    assert!(wakes.load(Ordering::Relaxed) > n);
+    // Every frame wakes the consumer: the hook runs on the Zenoh thread just after the frame
+    // is queued, so the last ones may still be on their way when the queue is drained.
+    let woken = Instant::now() + Duration::from_secs(5);
+    while wakes.load(Ordering::Relaxed) <= n && Instant::now() < woken {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(
+        wakes.load(Ordering::Relaxed) > n,
+        "{} wakes",
+        wakes.load(Ordering::Relaxed)
+    );
     assert_eq!(uplink.dropped(), 0);
     // A replayed frame is refused and counted; a foreign robot's or kind's frame too.
     let replay = |stream_seq| {
