@@ -3,7 +3,22 @@
 use crate::plan::Plan;
 use crate::plant::PoseSample;
 use crate::supervisor::{ExactReference, Phase, PhaseContext};
+use crate::time::Nanos;
 use serde::{Deserialize, Serialize};
+
+/// The nearest-rank quantile `num/den` of durations: the smallest value with at least
+/// `num/den` of them at or below it (`None` if there are none, or `num/den` is not in [0, 1]).
+/// Reorders `values`. The one quantile of the project's figures (lateness, the link's delays,
+/// the medium's access delays, the measured delay bound).
+pub fn nearest_rank(values: &mut [Nanos], num: u64, den: u64) -> Option<Nanos> {
+    let n = values.len() as u64;
+    if n == 0 || den == 0 || num > den {
+        return None;
+    }
+    let rank = (num * n).div_ceil(den).max(1);
+    let (_, x, _) = values.select_nth_unstable((rank - 1) as usize);
+    Some(*x)
+}
 
 /// Running sums of `d²` on the metric grid.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

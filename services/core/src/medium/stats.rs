@@ -31,14 +31,7 @@ impl StationStats {
     /// Nearest-rank quantile of the access delays: the smallest delay with at least
     /// `num/den` of them at or below it. `None` without deliveries.
     pub fn delay_quantile(&self, num: u64, den: u64) -> Option<Nanos> {
-        let n = self.access_delays_ns.len() as u64;
-        if n == 0 || den == 0 || num > den {
-            return None;
-        }
-        let rank = (num * n).div_ceil(den).max(1);
-        let mut v = self.access_delays_ns.clone();
-        let (_, x, _) = v.select_nth_unstable((rank - 1) as usize);
-        Some(*x)
+        crate::metrics::nearest_rank(&mut self.access_delays_ns.clone(), num, den)
     }
 
     /// Median access delay (ns).

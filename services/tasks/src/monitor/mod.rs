@@ -146,14 +146,13 @@ impl UpdateStats {
         if values.is_empty() {
             return None;
         }
-        values.sort_unstable();
-        let rank = |q: f64| values[((q * values.len() as f64).ceil() as usize).clamp(1, values.len()) - 1];
         let s = stc_core::time::to_seconds;
+        let mut rank = |num| stc_core::metrics::nearest_rank(&mut values, num, 100).map(s);
         Some(Self {
+            p50_s: rank(50)?,
+            p99_s: rank(99)?,
+            max_s: rank(100)?,
             updates: values.len() as u64,
-            p50_s: s(rank(0.50)),
-            p99_s: s(rank(0.99)),
-            max_s: s(*values.last().expect("non-empty")),
         })
     }
 }
