@@ -796,6 +796,26 @@ impl Contract for crate::messages::MediumStep {
     }
 }
 
+impl Contract for crate::messages::LinkDelay {
+    const NAME: &'static str = "link delay";
+
+    /// A bound ≥ 0.
+    fn check(&self) -> Result<(), Refusal> {
+        if self.bound_ns < 0 {
+            return Err(Refusal::BadField {
+                message: Self::NAME,
+                field: "bound_ns",
+                value: self.bound_ns.into(),
+            });
+        }
+        Ok(())
+    }
+
+    fn sim_instant(&self) -> Nanos {
+        self.header.t_ns
+    }
+}
+
 /// The stateless contract of a slice message: its header and elements together.
 pub trait SliceContract: crate::messages::SliceHeader {
     /// The message's name in refusals and logs.

@@ -525,6 +525,37 @@ impl RunControl {
     }
 }
 
+/// The link's measured delay bound, centre bridge → scheduler, in a run split over two hosts
+/// on the wall clock with `stc run --compensate-delay measured`: the bound the scheduler's
+/// delay compensation uses for this robot's next updates. Host-local: it never crosses the
+/// link and is not recorded (the commands' `apply_from_ns` are).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+#[type_name("stc.LinkDelay.v1")]
+pub struct LinkDelay {
+    /// Common header (the bridge's run time when it measured the last round trip).
+    pub header: Header,
+    /// The bound (ns of run time): the [`LinkDelay::QUANTILE_PERCENT`] nearest-rank percentile
+    /// of the round trips (measurement sent → its command received, on the robot's clock) of
+    /// the last [`LinkDelay::WINDOW`] updates, plus the margin.
+    pub bound_ns: i64,
+    /// Updates' round trips measured so far; 0 before the first: the bound is then the
+    /// link's own clock exchange's (the bridges' round trips) plus the margin.
+    pub round_trips: u64,
+}
+fixed_message!(LinkDelay, TopicId::LinkDelay, |_m| true);
+
+impl LinkDelay {
+    /// How many of the last round trips the bound is taken over.
+    pub const WINDOW: usize = 32;
+    /// The percentile of them the bound is: the largest of up to 9, then the window's 90th
+    /// (the 4th largest of 32). Not the maximum: one stray round trip would stretch the
+    /// compensation for the next 32 updates, and a command that comes after its instant only
+    /// applies on arrival, as without compensation.
+    pub const QUANTILE_PERCENT: u64 = 90;
+}
+
 /// One step of the shared medium of a fleet run (medium → monitor), in the global time order
 /// in which the medium resolved it: every send, delivery, loss and transmission attempt, and
 /// the centre's answers. The monitor accounts for the channel from this log alone, exactly

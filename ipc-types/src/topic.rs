@@ -62,11 +62,14 @@ pub enum TopicId {
     /// The run as the live viewer shows it (`ViewHeader` + `[ViewItem]`): monitor → viewer,
     /// in watched runs only (`stc run --live`). The one topic that drops instead of blocking.
     View = 12,
+    /// [`LinkDelay`]: the link's measured delay bound, centre bridge → scheduler, in split
+    /// wall-clock runs with measured delay compensation only. Host-local.
+    LinkDelay = 13,
 }
 
 impl TopicId {
     /// Number of topics.
-    pub const COUNT: usize = 13;
+    pub const COUNT: usize = 14;
 
     /// All topics, in index order.
     pub const ALL: [TopicId; TopicId::COUNT] = [
@@ -83,6 +86,7 @@ impl TopicId {
         TopicId::CommandRx,
         TopicId::MediumLog,
         TopicId::View,
+        TopicId::LinkDelay,
     ];
 
     /// The topic whose message type this topic carries: the received copies carry the sent
@@ -121,6 +125,7 @@ impl TopicId {
             TopicId::CommandRx => "command_rx",
             TopicId::MediumLog => "medium_log",
             TopicId::View => "view",
+            TopicId::LinkDelay => "link_delay",
         }
     }
 

@@ -7,6 +7,11 @@
 //!    link's round trip (measurement sent → its command received, robot clock), uplink and
 //!    downlink delay p50 / p99 / max from the `link` section of the centre's summary.json;
 //!    against the one-host run's lateness figures.
+//! 3. Delay compensation with the measured bound (`--compensate-delay measured` on the
+//!    centre) against none, `STC_BENCH_COMP_RUNS` (default 3) split wall-clock runs of
+//!    `paper-experiment --speed 4` each, interleaved: how far each run's switch to tracking
+//!    and its updates are from the simulation's, the arrival updates, the bound and how often
+//!    the link exceeded it.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -38,6 +43,10 @@ fn one_host(dir: &Path, args: &[&str]) -> Duration {
 }
 
 fn split(dir: &Path, args: &[&str]) -> (Duration, std::path::PathBuf) {
+    split_with(dir, args, &[])
+}
+
+fn split_with(dir: &Path, args: &[&str], centre_args: &[&str]) -> (Duration, std::path::PathBuf) {
     let ep = free_endpoint();
     let tag = rand_suffix();
     let c_out = dir.join(format!("centre-{tag}"));
@@ -55,6 +64,7 @@ fn split(dir: &Path, args: &[&str]) -> (Duration, std::path::PathBuf) {
             "--json",
         ])
         .args(args)
+        .args(centre_args)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -136,4 +146,85 @@ fn main() {
         );
     }
     println!("  offset uncertainty ± {}", us(&link["offset_uncertainty_s"]));
+    compensation(dir.path());
+}
+
+fn read_summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// Section 3: split wall-clock runs with and without the measured delay compensation.
+fn compensation(dir: &Path) {
+    let runs: usize = std::env::var("STC_BENCH_COMP_RUNS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3);
+    let sim = stc()
+        .args(["simulate", "--preset", "paper-experiment", "--json"])
+        .output()
+        .unwrap();
+    let sim: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+    let sim_switch = sim["switch_time_s"].as_f64().unwrap();
+    println!(
+        "delay compensation (paper-experiment, --clock wall --speed 4, split; simulated: {} updates, \
+         switch at {sim_switch:.4} s, {} arrival update):",
+        sim["updates"], sim["arrival_updates"]
+    );
+    println!(
+        "  {:<9} {:>7} {:>7} {:>13} {:>7} {:>9} {:>12} {:>12} {:>11} {:>8}",
+        "bound",
+        "updates",
+        "arrival",
+        "switch-sim ms",
+        "d_rms",
+        "final m",
+        "rtt p50 ms",
+        "rtt p99 ms",
+        "bound p50",
+        "exceeded"
+    );
+    let wall = ["--preset", "paper-experiment", "--clock", "wall", "--speed", "4"];
+    let mut switch_errors: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    for _ in 0..runs {
+        for (i, centre) in [&[][..], &["--compensate-delay", "measured"][..]]
+            .into_iter()
+            .enumerate()
+        {
+            let (_, out) = split_with(dir, &wall, centre);
+            let s = read_summary(&out);
+            let link = &s["link"];
+            let ms = |v: &serde_json::Value| v.as_f64().map_or("-".into(), |x| format!("{:.3}", x * 1e3));
+            // No switch at all (the robot never reached the path) counts as the run's length.
+            let switch_ms = (s["switch_time_s"]
+                .as_f64()
+                .unwrap_or(s["duration_s"].as_f64().unwrap())
+                - sim_switch)
+                * 1e3;
+            switch_errors[i].push(switch_ms);
+            println!(
+                "  {:<9} {:>7} {:>7} {:>13.1} {:>7.4} {:>9.4} {:>12} {:>12} {:>11} {:>8}",
+                if i == 0 { "none" } else { "measured" },
+                s["updates"],
+                s["arrival_updates"],
+                switch_ms,
+                s["d_rms_m"].as_f64().unwrap(),
+                s["final_distance_m"].as_f64().unwrap(),
+                ms(&link["round_trip"]["p50_s"]),
+                ms(&link["round_trip"]["p99_s"]),
+                ms(&link["compensation"]["bound"]["p50_s"]),
+                link["compensation"]["exceeded"]
+                    .as_u64()
+                    .map_or("-".into(), |n| n.to_string()),
+            );
+        }
+    }
+    for (i, name) in ["none", "measured"].into_iter().enumerate() {
+        let v = &mut switch_errors[i];
+        v.sort_by(f64::total_cmp);
+        println!(
+            "  {name:<9} switch to tracking after the simulation's: median {:.1} ms, max {:.1} ms",
+            v[v.len() / 2],
+            v[v.len() - 1]
+        );
+    }
 }

@@ -120,9 +120,70 @@ pub struct RunArgs {
     /// [default: every robot].
     #[arg(long, value_name = "IDS", requires = "role")]
     pub robot_ids: Option<stc_runtime::graph::RobotIds>,
+    /// With --clock wall: compensate the link's delay (the paper's reference [28]). Each
+    /// update's law is computed for the state predicted at `t_s + BOUND` under the command the
+    /// robot holds, and the command applies from that instant, so the robot applies it where
+    /// the law assumed. `measured` (with `--role centre`): the 90th percentile of the round
+    /// trips the link bridge measured over the robot's last 32 updates, plus `--delay-margin`;
+    /// or a bound in seconds. In simulated time an emulated `[channel]` compensates its own configured delay
+    /// (its `compensate_delay` key) and this option does not apply.
+    #[arg(long, value_name = "measured|SECONDS")]
+    pub compensate_delay: Option<stc_runtime::DelayBound>,
+    /// With `--compensate-delay measured`: seconds added to the measured round trip (the
+    /// robot's own hops between its bridge and its plant, and jitter beyond the window's)
+    /// [default: 0.0005].
+    #[arg(long, value_name = "SECONDS")]
+    pub delay_margin: Option<f64>,
 }
 
 impl RunArgs {
+    /// The margin of `--compensate-delay measured`, seconds.
+    pub fn delay_margin(&self) -> f64 {
+        self.delay_margin.unwrap_or(0.0005)
+    }
+
+    /// `--compensate-delay` and `--delay-margin`, checked (exit 2 if inconsistent).
+    pub fn check_compensation(&self) -> Result<(), CommandError> {
+        use stc_runtime::DelayBound;
+        let input = |s: &str| Err(CommandError::Input(s.into()));
+        match self.compensate_delay {
+            None if self.delay_margin.is_some() => {
+                return input("--delay-margin is the margin of --compensate-delay measured: give that too")
+            }
+            None => return Ok(()),
+            Some(_) if self.clock == ClockMode::Sim => {
+                return input(
+                    "--compensate-delay applies to --clock wall only: in lockstep (--clock sim) the \
+                     transport takes no simulated time (an emulated [channel] compensates its own \
+                     configured delay)",
+                )
+            }
+            Some(_) if self.role == Some(Host::Robot) => {
+                return input(
+                    "--compensate-delay is the centre's: the scheduler decides for the predicted state; \
+                     give it to `stc run --role centre`",
+                )
+            }
+            Some(DelayBound::Measured) if self.role != Some(Host::Centre) => {
+                return input(
+                    "--compensate-delay measured needs --role centre: the round trip is measured by the \
+                     link bridge between two hosts; on one host give a bound in seconds",
+                )
+            }
+            Some(DelayBound::Fixed(_)) if self.delay_margin.is_some() => {
+                return input("--delay-margin applies to --compensate-delay measured only")
+            }
+            Some(_) => {}
+        }
+        let margin = self.delay_margin();
+        if !(margin.is_finite() && (0.0..=1.0).contains(&margin)) {
+            return Err(CommandError::Input(format!(
+                "--delay-margin must be between 0 and 1 s (got {margin})"
+            )));
+        }
+        Ok(())
+    }
+
     /// With `--role`: the role and the link endpoint, checked (exit 2 if inconsistent).
     pub fn split(&self) -> Result<Option<(stc_runtime::graph::Host, String)>, CommandError> {
         use stc_runtime::graph::Host;
@@ -264,6 +325,7 @@ fn prepare(args: &RunArgs) -> Result<Prepared, CommandError> {
     }
     args.pinned_cpu()?;
     args.split()?;
+    args.check_compensation()?;
     if let Some(ids) = args.robot_ids.filter(|ids| ids.last >= fleet.len()) {
         return Err(CommandError::Input(format!(
             "--robot-ids {ids}: the run's robot ids are 0 to {} ({} robot{})",
@@ -415,6 +477,12 @@ fn supervise(
             cmd.arg("--timer").arg(args.timer.unwrap_or_default().name());
             if args.realtime {
                 cmd.arg("--realtime");
+            }
+            if let Some(bound) = args.compensate_delay {
+                cmd.arg("--compensate-delay")
+                    .arg(bound.to_string())
+                    .arg("--delay-margin")
+                    .arg(args.delay_margin().to_string());
             }
         }
         if rejoin {

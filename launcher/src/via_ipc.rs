@@ -72,6 +72,8 @@ impl IpcRunner {
             listen: None,
             peer_timeout: 30.0,
             robot_ids: None,
+            compensate_delay: None,
+            delay_margin: None,
         };
         let (summary, _) = crate::run::run(&args).map_err(|e| anyhow!("case {i}: {e}"))?;
         let summary = summary.one().ok_or_else(|| anyhow!("case {i} ran as a fleet"))?;

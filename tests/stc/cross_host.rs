@@ -69,6 +69,16 @@ fn records(trace: &Path) -> stc_trace::Trace {
 /// The centre and the robot hosts of one run, started together (one robot host per entry of
 /// `robot_hosts`, with its own extra arguments); their outputs.
 fn split_run(dir: &Path, run_args: &[&str], robot_hosts: &[&[&str]]) -> (Output, Vec<Output>, PathBuf) {
+    split_run_with(dir, run_args, &[], robot_hosts)
+}
+
+/// [`split_run`] with arguments for the centre alone.
+fn split_run_with(
+    dir: &Path,
+    run_args: &[&str],
+    centre_args: &[&str],
+    robot_hosts: &[&[&str]],
+) -> (Output, Vec<Output>, PathBuf) {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let out = dir.join("centre");
     let out_s = out.to_string_lossy().to_string();
@@ -76,6 +86,7 @@ fn split_run(dir: &Path, run_args: &[&str], robot_hosts: &[&[&str]]) -> (Output,
         "run", "--role", "centre", "--listen", &endpoint, "--out", &out_s, "--json",
     ];
     centre.extend(run_args);
+    centre.extend(centre_args);
     let robot_outs: Vec<String> = (0..robot_hosts.len())
         .map(|i| dir.join(format!("robot{i}")).to_string_lossy().to_string())
         .collect();
@@ -288,6 +299,92 @@ fn a_wall_clock_split_run_has_the_links_delays_in_its_summary() {
         );
     }
     eprintln!("link: {}", summary["link"]);
+}
+
+#[test]
+fn with_measured_delay_compensation_each_command_applies_from_the_instant_its_law_was_computed_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let speed = 20.0;
+    let run_args = ["--preset", "paper-experiment", "--clock", "wall", "--speed", "20"];
+    let (c, robots, split) = split_run_with(
+        dir.path(),
+        &run_args,
+        &["--compensate-delay", "measured", "--delay-margin", "0.001"],
+        &[&[]],
+    );
+    assert!(c.status.success(), "centre: {}", stderr(&c));
+    assert!(robots[0].status.success(), "robot host: {}", stderr(&robots[0]));
+    let summary = read_json(&split.join("summary.json"));
+    let updates = summary["updates"].as_u64().unwrap();
+    let comp = &summary["link"]["compensation"];
+    assert_eq!(comp["margin_s"], 0.001, "{comp}");
+    let decided = comp["bound"]["updates"].as_u64().unwrap_or(0);
+    // Every update but, possibly, the first (before any ping of the link's clock exchange came
+    // back) and one whose bound would reach past the horizon.
+    assert!(
+        decided + 2 >= updates && decided <= updates,
+        "{decided} of {updates}: {comp}"
+    );
+    let (max_bound, exceeded) = (
+        comp["bound"]["max_s"].as_f64().unwrap(),
+        comp["exceeded"].as_u64().unwrap(),
+    );
+    assert!(exceeded <= decided, "{comp}");
+    assert!(
+        comp["bound"]["p50_s"].as_f64().unwrap() >= 0.001,
+        "the margin at least: {comp}"
+    );
+    // In the record: the compensated commands apply from t_k + bound (run time: the link's
+    // bound × --speed), at least the margin ahead.
+    let trace = stc_trace::read_trace(split.join("trace.mcap")).unwrap();
+    let commands = &trace.robots[0].commands;
+    assert_eq!(commands.len() as u64, updates);
+    let mut compensated = 0;
+    for c in commands {
+        let ahead = c.apply_from_ns - c.t_k_ns;
+        assert!(c.t_next_ns >= c.apply_from_ns, "{c:?}");
+        if ahead > 0 {
+            compensated += 1;
+            let ahead_s = ahead as f64 / 1e9 / speed;
+            assert!(
+                (0.001 - 1e-9..=max_bound + 1e-9).contains(&ahead_s),
+                "{ahead_s} s ahead, the bound at most {max_bound} s: {c:?}"
+            );
+        }
+    }
+    assert_eq!(compensated, decided);
+    eprintln!("compensation: {comp}, {updates} updates");
+}
+
+#[test]
+fn delay_compensation_where_it_cannot_apply_exits_2() {
+    let wall = "--clock wall";
+    for (args, needs) in [
+        ("--compensate-delay measured".to_string(), "--clock wall only"),
+        (
+            format!("{wall} --compensate-delay measured"),
+            "needs --role centre",
+        ),
+        (
+            format!("{wall} --role robot --connect tcp/127.0.0.1:1 --compensate-delay 0.01"),
+            "the centre's",
+        ),
+        (
+            format!("{wall} --compensate-delay 0.01 --delay-margin 0.001"),
+            "measured only",
+        ),
+        (format!("{wall} --delay-margin 0.001"), "give that too"),
+        (format!("{wall} --compensate-delay=-1"), "--compensate-delay"),
+        (format!("{wall} --compensate-delay soon"), "--compensate-delay"),
+        (
+            format!(
+                "{wall} --role centre --listen tcp/127.0.0.1:1 --compensate-delay measured --delay-margin NaN"
+            ),
+            "--delay-margin must be",
+        ),
+    ] {
+        assert_refused(&args.split_whitespace().collect::<Vec<_>>(), needs);
+    }
 }
 
 #[test]

@@ -115,6 +115,12 @@ impl Predictor {
         }
     }
 
+    /// The command the robot holds since the last one applied (on a direct link, the last
+    /// command the centre sent).
+    pub fn held(&self) -> Velocity {
+        self.held
+    }
+
     /// Where the robot measured at `measured` at `from`, holding `held`, is at `to`: the
     /// delay compensation's prediction. An exact arc on the unicycle (the measured pose as
     /// it is when `to == from`), the servo model on the P3-DX.

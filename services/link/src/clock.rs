@@ -213,6 +213,11 @@ impl OffsetEstimator {
         self.refused
     }
 
+    /// The round trips of the window's samples (ns), oldest first.
+    pub fn round_trips(&self) -> Vec<i64> {
+        self.window.iter().map(|(_, rtt)| *rtt).collect()
+    }
+
     /// The estimate from the window's smallest round trip (the earliest such sample on a
     /// tie), or `None` before the first sample.
     pub fn estimate(&self) -> Option<OffsetEstimate> {

@@ -861,6 +861,15 @@ impl ClockExchange {
             .estimate()
     }
 
+    /// The round trips of the last exchanges (ns), oldest first: the link's own, between the
+    /// two bridges.
+    pub fn round_trips(&self) -> Vec<i64> {
+        self.estimator
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .round_trips()
+    }
+
     /// Frames refused (malformed, out of sequence, impossible timestamps, wrong kind).
     pub fn refused(&self) -> u64 {
         self.refused.load(Ordering::Relaxed)

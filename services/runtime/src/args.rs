@@ -23,6 +23,46 @@ impl ClockMode {
     }
 }
 
+/// The bound of the link's delay that the wall clock's delay compensation uses
+/// (`stc run --compensate-delay`): the scheduler computes each update's law for the state
+/// predicted at `t_s + bound` and the robot applies the command from that instant.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum DelayBound {
+    /// The round trip the centre's bridge measures over the link (`measured`): the 90th
+    /// percentile of the last [`ipc_types::LinkDelay::WINDOW`] updates' plus a margin (before
+    /// the first, of the link's clock exchange).
+    Measured,
+    /// A configured bound (seconds on the command line, stored in ns).
+    Fixed(stc_core::Nanos),
+}
+
+impl std::str::FromStr for DelayBound {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "measured" {
+            return Ok(Self::Measured);
+        }
+        let bad = || format!("{s:?} is not `measured` or a delay bound in seconds (e.g. 0.005)");
+        let seconds: f64 = s.parse().map_err(|_| bad())?;
+        if !(seconds.is_finite() && seconds >= 0.0) {
+            return Err(bad());
+        }
+        stc_core::time::from_seconds(seconds)
+            .map(Self::Fixed)
+            .ok_or_else(bad)
+    }
+}
+
+impl std::fmt::Display for DelayBound {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Measured => f.write_str("measured"),
+            Self::Fixed(ns) => write!(f, "{}", stc_core::time::to_seconds(*ns)),
+        }
+    }
+}
+
 /// The command line every service takes.
 #[derive(Args, Debug, Clone)]
 pub struct ServiceArgs {
@@ -76,4 +116,10 @@ pub struct ServiceArgs {
     /// A robot host serving only these robots (`stc run --role robot --robot-ids`).
     #[arg(long, value_name = "IDS", requires = "host")]
     pub robot_ids: Option<crate::graph::RobotIds>,
+    /// Wall clock: the delay compensation's bound (`stc run --compensate-delay`).
+    #[arg(long, value_name = "BOUND")]
+    pub compensate_delay: Option<DelayBound>,
+    /// With a measured bound: the margin added to the measured round trip, seconds.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0)]
+    pub delay_margin: f64,
 }

@@ -28,6 +28,8 @@ pub enum When {
     Medium,
     /// Runs without it: the robot and the centre exchange directly.
     NoMedium,
+    /// Runs split over two hosts (`stc run --role`).
+    Split,
 }
 
 /// One subscription of a service.
@@ -50,6 +52,7 @@ impl Input {
             When::Always => true,
             When::Medium => shape.medium,
             When::NoMedium => !shape.medium,
+            When::Split => shape.host.is_some(),
         }
     }
 }
@@ -176,6 +179,10 @@ pub const SERVICES: &[ServiceSpec] = &[
         host: Host::Centre,
         inputs: &[
             wakes(Plan),
+            // The measured delay bound of the delay compensation (`--compensate-delay
+            // measured`), from the centre's bridge, which measures the link: drained before
+            // the measurements, so a measurement is decided with the bound published before it.
+            only(When::Split, wakes(LinkDelay)),
             only(When::NoMedium, wakes(Measurement)),
             only(When::Medium, wakes(MeasurementRx)),
             wakes(ControlOutput),
@@ -276,7 +283,7 @@ pub const SERVICES: &[ServiceSpec] = &[
             only(When::NoMedium, wakes(Command)),
             only(When::Medium, wakes(CommandRx)),
         ],
-        outputs: &[Measurement, GroundTruth, Status],
+        outputs: &[Measurement, GroundTruth, Status, LinkDelay],
         restart: Restart::Never("the bridge holds the link to the other host"),
         ends: Ends::Nothing,
         background: false,

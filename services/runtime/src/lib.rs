@@ -46,7 +46,7 @@ use iceoryx2::prelude::*;
 pub use ipc_types;
 use ipc_types::{FixedMessage, Header, Namespace, ServiceId, ServiceState, SliceHeader, Status, Svc};
 
-pub use args::{ClockMode, ServiceArgs};
+pub use args::{ClockMode, DelayBound, ServiceArgs};
 pub use graph::{Graph, Process, RunShape, ServiceSpec, SERVICES};
 pub use node::{
     cleanup_dead_nodes, create_node, iceoryx_config, iceoryx_level_for_filter, init_logging,

@@ -10,8 +10,8 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context as _, Result};
 use ipc_types::contract::{Contract, SliceContract};
 use ipc_types::{
-    Command, ControlOutput, FixedMessage, GroundTruthHeader, Measurement, MediumStep, Namespace, PlanHeader,
-    PredictionMsg, Refusal, RunCommand, RunControl, ServiceId, ServiceState, SliceHeader, Status,
+    Command, ControlOutput, FixedMessage, GroundTruthHeader, LinkDelay, Measurement, MediumStep, Namespace,
+    PlanHeader, PredictionMsg, Refusal, RunCommand, RunControl, ServiceId, ServiceState, SliceHeader, Status,
     StatusEvent, TopicId, ViewHeader, Wake,
 };
 use stc_core::fleet::FleetSpec;
@@ -198,6 +198,7 @@ fn subscribe(rt: &Runtime, topic: TopicId, robot: u32) -> Result<Box<dyn Subscri
         TopicId::Prediction => fixed::<PredictionMsg>(rt, topic, robot),
         TopicId::Status => fixed::<Status>(rt, topic, robot),
         TopicId::MediumLog => fixed::<MediumStep>(rt, topic, robot),
+        TopicId::LinkDelay => fixed::<LinkDelay>(rt, topic, robot),
         TopicId::Plan => slice::<PlanHeader>(rt, robot),
         TopicId::GroundTruth => slice::<GroundTruthHeader>(rt, robot),
         TopicId::View => slice::<ViewHeader>(rt, robot),
@@ -251,6 +252,7 @@ fn publish(rt: &Runtime, topic: TopicId, robot: u32) -> Result<Box<dyn Publicati
         TopicId::Measurement | TopicId::MeasurementRx => on::<Measurement>(rt, topic, robot)?,
         TopicId::Command | TopicId::CommandRx => on::<Command>(rt, topic, robot)?,
         TopicId::MediumLog => on::<MediumStep>(rt, topic, robot)?,
+        TopicId::LinkDelay => on::<LinkDelay>(rt, topic, robot)?,
         TopicId::Wake => Box::new(rt.publisher_for::<Wake>(robot)?),
         TopicId::ControlOutput => Box::new(rt.publisher_for::<ControlOutput>(robot)?),
         TopicId::Prediction => Box::new(rt.publisher_for::<PredictionMsg>(robot)?),
@@ -725,6 +727,7 @@ fn sim_instant(msg: &Msg<'_>) -> Nanos {
         Msg::Prediction(p) => p.sim_instant(),
         Msg::Status(s) => s.sim_instant(),
         Msg::MediumStep(m) => m.sim_instant(),
+        Msg::LinkDelay(d) => d.sim_instant(),
         Msg::Plan(h, _) => h.header.t_ns,
         Msg::GroundTruth(h, _) => h.interval_start_ns,
         Msg::View(h, _) => h.header.t_ns,

@@ -4,7 +4,7 @@
 
 use anyhow::Result;
 use ipc_types::{
-    Command, ControlOutput, FixedMessage, GroundTruthHeader, Measurement, MediumStep, PlanHeader,
+    Command, ControlOutput, FixedMessage, GroundTruthHeader, LinkDelay, Measurement, MediumStep, PlanHeader,
     PlanSegmentWire, PoseSampleWire, PredictionMsg, Refusal, RunControl, ServiceId, SliceHeader, Status,
     TopicId, ViewHeader, ViewItem, Wake,
 };
@@ -31,6 +31,8 @@ pub enum Msg<'a> {
     Status(&'a Status),
     /// A step of the shared medium.
     MediumStep(&'a MediumStep),
+    /// The link's measured delay bound (centre bridge → scheduler, split wall-clock runs).
+    LinkDelay(&'a LinkDelay),
     /// A view frame (monitor → live viewer): header and items.
     View(&'a ViewHeader, &'a [ViewItem]),
 }
@@ -48,6 +50,7 @@ impl Msg<'_> {
             Msg::GroundTruth(..) => TopicId::GroundTruth,
             Msg::Status(_) => TopicId::Status,
             Msg::MediumStep(_) => TopicId::MediumLog,
+            Msg::LinkDelay(_) => TopicId::LinkDelay,
             Msg::View(..) => TopicId::View,
         }
     }
@@ -70,7 +73,8 @@ macro_rules! as_msg {
 }
 
 as_msg!(Measurement => Measurement, Command => Command, Wake => Wake,
-    ControlOutput => ControlOutput, PredictionMsg => Prediction, Status => Status, MediumStep => MediumStep);
+    ControlOutput => ControlOutput, PredictionMsg => Prediction, Status => Status, MediumStep => MediumStep,
+    LinkDelay => LinkDelay);
 
 /// A slice message that can be handed to a task.
 pub trait SliceAsMsg: SliceHeader + ipc_types::SliceContract {

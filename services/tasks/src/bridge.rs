@@ -31,7 +31,7 @@ use std::time::Duration;
 use anyhow::{anyhow, Context as _, Result};
 use ipc_types::iceoryx2::port::listener::Listener;
 use ipc_types::iceoryx2::prelude::*;
-use ipc_types::{Command, RunControl, ServiceId, Status, Svc, TopicId};
+use ipc_types::{Command, LinkDelay, RunControl, ServiceId, Status, Svc, TopicId};
 use serde::{Deserialize, Serialize};
 use stc_core::Nanos;
 use stc_link::handshake::{new_incarnation, CentreRun};
@@ -41,7 +41,7 @@ use stc_link::{
     PeerWatch, RobotHandshake, StreamReceiver, Subscription, WirePublisher, ZenohLink,
 };
 use stc_runtime::graph::Host;
-use stc_runtime::{ClockMode, Context, Input, Msg, Outbox, Task, TaskError};
+use stc_runtime::{ClockMode, Context, DelayBound, Input, Msg, Outbox, Task, TaskError};
 
 use crate::monitor::UpdateStats;
 
@@ -109,6 +109,101 @@ pub struct LinkSummary {
     /// Why the link ended before the run's end: the peer host disappeared.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub peer_lost: Option<String>,
+    /// With `--compensate-delay measured`: the bounds the compensation used and how often
+    /// the link exceeded them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub compensation: Option<CompensationSummary>,
+}
+
+/// How the measured delay compensation fared (`summary.json`, `link.compensation`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CompensationSummary {
+    /// The bound in force at each update decided with one (s, on the link's clock: the run
+    /// time's bound divided by `--speed`): the 90th percentile of the round trips of the last
+    /// `LinkDelay::WINDOW` updates plus the margin; `None` if none was.
+    pub bound: Option<UpdateStats>,
+    /// The margin added to the measured round trip (s).
+    pub margin_s: f64,
+    /// Updates whose round trip exceeded the bound they were decided with: their command
+    /// reached the robot after the instant it was computed for, and applied on arrival.
+    pub exceeded: u64,
+}
+
+/// The measured delay compensation's bound, per robot (`--compensate-delay measured`).
+#[derive(Debug, Default, Clone)]
+struct MeasuredBound {
+    /// On the link's clock (ns), as every figure here but the bound published.
+    margin_ns: i64,
+    /// `--speed`: the bound published is in run time.
+    speed: f64,
+    /// The last round trips of each robot, oldest first.
+    recent: BTreeMap<u32, std::collections::VecDeque<i64>>,
+    /// Round trips measured, per robot.
+    trips: BTreeMap<u32, u64>,
+    /// Robots for which a bound was published (from the clock exchange, before the first
+    /// update's round trip).
+    seeded: std::collections::BTreeSet<u32>,
+    /// The bound of each update decided with one.
+    used: Vec<i64>,
+    exceeded: u64,
+}
+
+impl MeasuredBound {
+    /// A round trip of `robot`'s update decided with `bound` (on the link's clock): the new
+    /// bound to publish.
+    fn round_trip(&mut self, now: Nanos, robot: u32, rtt: i64, bound: Option<i64>) -> LinkDelay {
+        if let Some(b) = bound {
+            self.used.push(b);
+            self.exceeded += (rtt > b) as u64;
+        }
+        let recent = self.recent.entry(robot).or_default();
+        if recent.len() == LinkDelay::WINDOW {
+            recent.pop_front();
+        }
+        recent.push_back(rtt.max(0));
+        let mut window: Vec<i64> = recent.iter().copied().collect();
+        let quantile = stc_core::metrics::nearest_rank(&mut window, LinkDelay::QUANTILE_PERCENT, 100);
+        let bound = quantile.unwrap_or(0).saturating_add(self.margin_ns);
+        let trips = self.trips.entry(robot).or_default();
+        *trips += 1;
+        let trips = *trips;
+        self.delay(now, bound, trips)
+    }
+
+    /// Before `robot`'s first update's round trip: a bound from the link's clock exchange
+    /// (the bridges' own round trips, `pings`), published once, so that even the first update,
+    /// whose command the robot holds the longest, is compensated.
+    fn seed(&mut self, now: Nanos, robot: u32, mut pings: Vec<i64>) -> Option<LinkDelay> {
+        if self.trips.contains_key(&robot) || self.seeded.contains(&robot) {
+            return None;
+        }
+        let ping = stc_core::metrics::nearest_rank(&mut pings, LinkDelay::QUANTILE_PERCENT, 100)?;
+        self.seeded.insert(robot);
+        Some(self.delay(now, ping.max(0).saturating_add(self.margin_ns), 0))
+    }
+
+    fn delay(&self, now: Nanos, bound: i64, round_trips: u64) -> LinkDelay {
+        LinkDelay {
+            header: ipc_types::Header::at(now),
+            bound_ns: (bound as f64 * self.speed).round() as i64,
+            round_trips,
+        }
+    }
+
+    /// The bound a command was decided with, on the link's clock: how far ahead of its sample
+    /// it applies (`None`: decided as sampled).
+    fn of_command(&self, c: &Command) -> Option<i64> {
+        let ahead = c.apply_from_ns.saturating_sub(c.t_k_ns);
+        (ahead > 0).then(|| (ahead as f64 / self.speed).round() as i64)
+    }
+
+    fn summary(&self) -> CompensationSummary {
+        CompensationSummary {
+            bound: UpdateStats::of(self.used.clone()),
+            margin_s: stc_core::time::to_seconds(self.margin_ns),
+            exceeded: self.exceeded,
+        }
+    }
 }
 
 /// Per-update delays measured at the centre (ns), with the offset's uncertainty (`None`
@@ -144,9 +239,12 @@ pub struct BridgeTask {
     clocks: Vec<ClockExchange>,
     listener: Rc<Listener<Svc>>,
     _waker: std::thread::JoinHandle<()>,
-    /// Centre: when each command went out (link clock) and when its measurement was sent
-    /// (the robot's link clock), by (robot, downlink sequence number).
-    sent: BTreeMap<(u32, u64), (i64, i64)>,
+    /// Centre: when each command went out (link clock), when its measurement was sent (the
+    /// robot's link clock) and the measured bound it was decided with, by (robot, downlink
+    /// sequence number).
+    sent: BTreeMap<(u32, u64), (i64, i64, Option<i64>)>,
+    /// Centre, `--compensate-delay measured` on the wall clock: the bound it publishes.
+    measured: Option<MeasuredBound>,
     /// Centre: the robot's link clock when it sent its last measurement, per robot.
     last_uplink_sent: BTreeMap<u32, i64>,
     delays: Delays,
@@ -345,6 +443,16 @@ impl BridgeTask {
                 (alive, peers, "the centre", None)
             }
         };
+        let measured = (host == Host::Centre
+            && ctx.clock() == ClockMode::Wall
+            && ctx.args.compensate_delay == Some(DelayBound::Measured))
+        .then(|| MeasuredBound {
+            margin_ns: stc_core::time::from_seconds(ctx.args.delay_margin)
+                .unwrap_or(0)
+                .max(0),
+            speed: ctx.args.speed,
+            ..MeasuredBound::default()
+        });
         eprintln!(
             "stc run --role {}: linked with {} over {}",
             match host {
@@ -369,6 +477,7 @@ impl BridgeTask {
             listener,
             _waker: waker,
             sent: BTreeMap::new(),
+            measured,
             last_uplink_sent: BTreeMap::new(),
             delays: Delays::default(),
             refused: 0,
@@ -388,7 +497,7 @@ impl BridgeTask {
     }
 
     /// Everything the peer sent since the last call, checked, published on this host.
-    fn pump(&mut self, out: &mut Outbox<'_>) -> Result<()> {
+    fn pump(&mut self, now: Nanos, out: &mut Outbox<'_>) -> Result<()> {
         let mut incoming: Vec<(usize, Incoming)> = Vec::new();
         for (i, s) in self.streams.iter().enumerate() {
             s.sub.drain(|m| incoming.push((i, m)));
@@ -406,6 +515,13 @@ impl BridgeTask {
             match (self.host, frame.message) {
                 (Host::Centre, Message::Measurement(meas)) => {
                     self.last_uplink_sent.insert(robot, frame.envelope.sent_ns);
+                    // Published before the measurement, which the scheduler drains after it.
+                    if let (Some(mb), Some(clock)) = (&mut self.measured, self.clocks.get(robot as usize)) {
+                        if let Some(seed) = mb.seed(now, robot, clock.round_trips()) {
+                            out.publish(robot, seed)?;
+                        }
+                    }
+
                     if let Some(est) = self.clocks.get(robot as usize).and_then(|c| c.estimate()) {
                         let d = est.one_way_delay(frame.envelope.sent_ns, m.recv_ns);
                         self.delays.uplink.push(d.delay_ns);
@@ -480,16 +596,21 @@ impl BridgeTask {
             match s.rx.accept(&m.bytes) {
                 Ok(frame) => {
                     if let Message::Receipt(r) = frame.message {
-                        if let (Some((sent, up_sent)), Some(est)) = (
-                            self.sent.remove(&(robot, r.seq)),
-                            self.clocks.get(robot as usize).and_then(|c| c.estimate()),
-                        ) {
+                        let Some((sent, up_sent, bound)) = self.sent.remove(&(robot, r.seq)) else {
+                            continue;
+                        };
+                        // The update's round trip, measurement sent → its command received,
+                        // both on the robot's clock: no offset needed.
+                        let rtt = r.recv_ns - up_sent;
+                        self.delays.round_trip.push(rtt);
+                        if let Some(est) = self.clocks.get(robot as usize).and_then(|c| c.estimate()) {
                             let d = est.one_way_delay_to_peer(sent, r.recv_ns);
                             self.delays.downlink.push(d.delay_ns);
                             self.delays.uncertain_by(d.uncertainty_ns);
-                            // The update's round trip, measurement sent → its command received,
-                            // both on the robot's clock: no offset needed.
-                            self.delays.round_trip.push(r.recv_ns - up_sent);
+                        }
+                        if let Some(mb) = &mut self.measured {
+                            let bound = mb.round_trip(now, robot, rtt, bound);
+                            out.publish(robot, bound)?;
                         }
                     }
                 }
@@ -518,6 +639,7 @@ impl BridgeTask {
             refused_frames: refused_streams,
             not_relayed: self.refused.saturating_sub(refused_streams),
             peer_lost: self.peer_lost.clone(),
+            compensation: self.measured.as_ref().map(MeasuredBound::summary),
         }
     }
 
@@ -536,7 +658,7 @@ impl BridgeTask {
 }
 
 impl Task for BridgeTask {
-    fn process(&mut self, _now: Nanos, input: Input<'_>, out: &mut Outbox<'_>) -> Result<(), TaskError> {
+    fn process(&mut self, now: Nanos, input: Input<'_>, out: &mut Outbox<'_>) -> Result<(), TaskError> {
         match (self.host, input) {
             (
                 Host::Centre,
@@ -547,9 +669,10 @@ impl Task for BridgeTask {
             ) => {
                 let seq = self.send(TopicId::Command, robot, &Message::Command(*c))?;
                 // The publisher stamps the frame just before the put; this is within µs of it.
-                let now = self.link.as_ref().map_or(0, |l| l.clock().now_ns());
+                let sent_at = self.link.as_ref().map_or(0, |l| l.clock().now_ns());
                 if let Some(up) = self.last_uplink_sent.get(&robot).copied() {
-                    self.sent.insert((robot, seq), (now, up));
+                    let bound = self.measured.as_ref().and_then(|m| m.of_command(c));
+                    self.sent.insert((robot, seq), (sent_at, up, bound));
                 }
             }
             (
@@ -579,7 +702,7 @@ impl Task for BridgeTask {
             ) if s.service_id() == Some(ServiceId::Plant) => {
                 self.send(TopicId::Status, s.instance, &Message::Status(*s))?;
             }
-            (_, Input::Drained | Input::Idle) => self.pump(out)?,
+            (_, Input::Drained | Input::Idle) => self.pump(now, out)?,
             _ => {}
         }
         Ok(())

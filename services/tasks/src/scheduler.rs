@@ -10,12 +10,12 @@ use ipc_types::contract::{
     check_instants, check_no_link, plan_from_wire, LinkEvent, LinkReceiver, Refusal, Sequence,
 };
 use ipc_types::messages::{
-    Command, ControlOutput, Header, LinkInfo, Measurement, PredictionMsg, ServiceId, Wake,
+    Command, ControlOutput, Header, LinkDelay, LinkInfo, Measurement, PredictionMsg, ServiceId, Wake,
 };
 use ipc_types::TopicId;
 use stc_core::channel::{CentreEnd, CentreNext};
 use stc_core::{next_on_grid, Nanos, PhaseContext, Plan, Pose, Predictor, RunSpec};
-use stc_runtime::{ClockMode, Context, Input, Msg, Outbox, Task, TaskError};
+use stc_runtime::{ClockMode, Context, DelayBound, Input, Msg, Outbox, Task, TaskError};
 
 const MEASUREMENT: &str = "measurement";
 const CONTROL: &str = "control output";
@@ -72,6 +72,28 @@ pub struct SchedulerLogic {
     /// On the wall clock over a direct link: a rule with a fixed period keeps the run's grid
     /// ([`next_on_grid`]) instead of counting its period from each (late) sample.
     on_grid: bool,
+    /// On the wall clock over a direct link: the delay compensation's bound, if compensated
+    /// (`stc run --compensate-delay`).
+    compensation: Option<Compensation>,
+}
+
+/// The bound the wall clock's delay compensation uses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Compensation {
+    /// Configured.
+    Fixed(Nanos),
+    /// Measured by the centre's link bridge: the latest bound it published (none yet: no
+    /// compensation).
+    Measured(Option<Nanos>),
+}
+
+impl Compensation {
+    fn bound(self) -> Option<Nanos> {
+        match self {
+            Compensation::Fixed(b) => Some(b),
+            Compensation::Measured(b) => b,
+        }
+    }
 }
 
 impl SchedulerLogic {
@@ -98,6 +120,7 @@ impl SchedulerLogic {
             rejected: 0,
             medium: None,
             on_grid: false,
+            compensation: None,
         }
     }
 
@@ -108,6 +131,57 @@ impl SchedulerLogic {
     pub fn on_the_wall_clock(mut self) -> Self {
         self.on_grid = self.channel.is_none() && self.medium.is_none();
         self
+    }
+
+    /// A scheduler on the wall clock over a direct link that compensates the link's delay
+    /// (the paper's reference [28], as an emulated `[channel]` does with its configured
+    /// delay): each update's law is computed for the state predicted at `t_s + bound` under
+    /// the command the robot holds, and its command applies from that instant, so the robot
+    /// applies it where the law assumed it would. The bound is configured, or measured by the
+    /// link bridge ([`on_link_delay`](Self::on_link_delay)). Without a channel or medium only.
+    pub fn compensating_delay(mut self, bound: DelayBound) -> Self {
+        if self.channel.is_none() && self.medium.is_none() {
+            self.compensation = Some(match bound {
+                DelayBound::Fixed(b) => Compensation::Fixed(b),
+                DelayBound::Measured => Compensation::Measured(None),
+            });
+        }
+        self
+    }
+
+    /// The link bridge's measured delay bound (refused if malformed, or if this scheduler
+    /// compensates no measured delay): the bound of the next updates.
+    pub fn on_link_delay(&mut self, d: &LinkDelay) -> Result<(), Refusal> {
+        use ipc_types::Contract;
+        let r = d.check().and_then(|()| match self.compensation {
+            Some(Compensation::Measured(_)) => Ok(()),
+            _ => Err(Refusal::BadField {
+                message: LinkDelay::NAME,
+                field: "bound_ns",
+                value: d.bound_ns.into(),
+            }),
+        });
+        self.count(r)?;
+        self.compensation = Some(Compensation::Measured(Some(d.bound_ns)));
+        Ok(())
+    }
+
+    /// The instant and state a measurement's law is computed for on a direct link: the
+    /// sample's, or with delay compensation `t_s + bound` and the pose predicted there under
+    /// the command the robot holds (not past the horizon: the run's last instants are decided
+    /// as sampled).
+    fn decision(&self, m: &Measurement) -> (Nanos, Pose) {
+        let t = m.sample_time_ns;
+        match self.compensation.and_then(Compensation::bound) {
+            Some(b) if b > 0 && t.saturating_add(b) < self.spec.trigger.horizon => {
+                let t_decide = t + b;
+                let state = self
+                    .predictor
+                    .advance(m.pose(), self.predictor.held(), t, t_decide);
+                (t_decide, state)
+            }
+            _ => (t, m.pose()),
+        }
     }
 
     /// A scheduler of a robot on the shared medium: each measurement comes as the medium
@@ -207,10 +281,11 @@ impl SchedulerLogic {
             self.next_measurement.resume_at(m.update_index);
         }
         self.next_measurement.advance();
+        let (t_decide, state) = self.decision(m);
         let served = Served {
             m: *m,
-            t_decide: m.sample_time_ns,
-            state: m.pose(),
+            t_decide,
+            state,
         };
         if self.plan.is_none() {
             self.waiting = Some(served);
@@ -430,9 +505,14 @@ impl SchedulerLogic {
                 self.earliest_sample = t_k.saturating_add(1);
             }
             _ => {
-                self.predictor.command_applied(out.velocity(), t_k);
-                self.earliest_sample = p.next;
-                self.over = p.next >= horizon;
+                // With delay compensation the command applies from the instant its law was
+                // computed for, and the robot samples next no earlier.
+                let apply_from = served.t_decide;
+                command.apply_from_ns = apply_from;
+                command.t_next_ns = p.next.max(apply_from);
+                self.predictor.command_applied(out.velocity(), apply_from);
+                self.earliest_sample = command.t_next_ns;
+                self.over = command.t_next_ns >= horizon;
             }
         }
         Ok((prediction, command))
@@ -515,9 +595,10 @@ impl SchedulerTask {
                 } else {
                     SchedulerLogic::new(spec)
                 };
-                let logic = match ctx.clock() {
-                    ClockMode::Wall => logic.on_the_wall_clock(),
-                    ClockMode::Sim => logic,
+                let logic = match (ctx.clock(), ctx.args.compensate_delay) {
+                    (ClockMode::Wall, Some(bound)) => logic.on_the_wall_clock().compensating_delay(bound),
+                    (ClockMode::Wall, None) => logic.on_the_wall_clock(),
+                    (ClockMode::Sim, _) => logic,
                 };
                 Robot {
                     id,
@@ -561,6 +642,7 @@ impl Task for SchedulerTask {
                             out.publish(robot, w)?;
                         }
                     }
+                    Msg::LinkDelay(d) => r.logic.on_link_delay(d)?,
                     Msg::ControlOutput(o) => {
                         let (prediction, command) = r.logic.on_control(o)?;
                         out.publish(robot, prediction)?;
@@ -915,5 +997,77 @@ mod tests {
             })
         );
         assert_eq!(sch.rejected(), 1);
+    }
+
+    #[test]
+    fn with_delay_compensation_the_law_is_computed_ahead_under_the_held_command_and_applies_there() {
+        let s = spec();
+        let bound: Nanos = 5_000_000;
+        let mut sch = SchedulerLogic::new(s.clone())
+            .on_the_wall_clock()
+            .compensating_delay(DelayBound::Fixed(bound));
+        sch.on_plan(1, s.plan.clone());
+        // At rest, holding nothing: the pose ahead is the pose measured (its heading wrapped).
+        let m0 = measurement(0, 0);
+        let wake = sch.on_measurement(&m0).unwrap().unwrap();
+        assert_eq!(wake.sample_time_ns, bound);
+        let rest = stc_core::kinematics::arc(m0.pose(), stc_core::Velocity::ZERO, 0.005);
+        assert_eq!((wake.x, wake.y), (m0.x, m0.y));
+        assert_eq!(wake.theta, rest.theta);
+        let out = output_for(&s, &wake);
+        let (pred, cmd) = sch.on_control(&out).unwrap();
+        assert_eq!((cmd.t_k_ns, cmd.apply_from_ns), (0, bound));
+        assert_eq!(pred.t_k_ns, 0);
+        assert!(cmd.t_next_ns >= bound && cmd.t_next_ns >= pred.t_next_ns);
+        // Next: the pose `bound` ahead under the command sent, an exact arc on the unicycle.
+        let m1 = Measurement {
+            x: -9.5,
+            y: 0.2,
+            theta: 3.0,
+            ..measurement(1, cmd.t_next_ns)
+        };
+        let wake = sch.on_measurement(&m1).unwrap().unwrap();
+        assert_eq!(wake.sample_time_ns, cmd.t_next_ns + bound);
+        let ahead = stc_core::kinematics::arc(m1.pose(), out.velocity(), bound as f64 * 1e-9);
+        assert_eq!((wake.x, wake.y, wake.theta), (ahead.x, ahead.y, ahead.theta));
+        // Without compensation, the same measurement is decided as sampled.
+        let mut plain = SchedulerLogic::new(s.clone()).on_the_wall_clock();
+        plain.on_plan(1, s.plan.clone());
+        assert_eq!(plain.on_measurement(&m0).unwrap().unwrap().sample_time_ns, 0);
+    }
+
+    #[test]
+    fn a_measured_bound_applies_from_the_next_measurement_and_is_refused_where_none_is_measured() {
+        let s = spec();
+        let bound = |b: i64| LinkDelay {
+            header: Header::at(0),
+            bound_ns: b,
+            round_trips: 1,
+        };
+        let mut sch = SchedulerLogic::new(s.clone())
+            .on_the_wall_clock()
+            .compensating_delay(DelayBound::Measured);
+        sch.on_plan(1, s.plan.clone());
+        // Nothing measured yet: decided as sampled.
+        let wake = sch.on_measurement(&measurement(0, 0)).unwrap().unwrap();
+        assert_eq!(wake.sample_time_ns, 0);
+        let (_, cmd) = sch.on_control(&output_for(&s, &wake)).unwrap();
+        assert_eq!(cmd.apply_from_ns, 0);
+        sch.on_link_delay(&bound(2_000_000)).unwrap();
+        let wake = sch
+            .on_measurement(&measurement(1, cmd.t_next_ns))
+            .unwrap()
+            .unwrap();
+        assert_eq!(wake.sample_time_ns, cmd.t_next_ns + 2_000_000);
+        // A malformed bound is refused and changes nothing.
+        assert!(sch.on_link_delay(&bound(-1)).is_err());
+        assert_eq!(sch.rejected(), 1);
+        // A scheduler that compensates no measured delay refuses one.
+        let mut fixed = SchedulerLogic::new(s.clone())
+            .on_the_wall_clock()
+            .compensating_delay(DelayBound::Fixed(1));
+        assert!(fixed.on_link_delay(&bound(1)).is_err());
+        let mut none = SchedulerLogic::new(s.clone());
+        assert!(none.on_link_delay(&bound(1)).is_err());
     }
 }

@@ -102,6 +102,7 @@ mod tests {
             refused_frames: 0,
             not_relayed: 0,
             peer_lost: peer_lost.map(str::to_string),
+            compensation: None,
         }
     }
 

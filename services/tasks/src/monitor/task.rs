@@ -321,7 +321,7 @@ impl MonitorTask {
                     self.claim(s);
                 }
             }
-            Msg::Wake(_) | Msg::View(..) => {}
+            Msg::Wake(_) | Msg::View(..) | Msg::LinkDelay(_) => {}
         }
     }
 
