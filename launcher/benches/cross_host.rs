@@ -153,6 +153,14 @@ fn read_summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
+/// Updates before 67 s, while the figure eight's reference still moves (after it stops, at
+/// 67.6 s, rule (9) can fire every few ms from some states: EXPERIMENTS.md).
+fn while_the_path_moves(summary: &serde_json::Value) -> usize {
+    summary["update_times_s"].as_array().map_or(0, |t| {
+        t.iter().filter(|t| t.as_f64().is_some_and(|t| t < 67.0)).count()
+    })
+}
+
 /// Section 3: split wall-clock runs with and without the measured delay compensation.
 fn compensation(dir: &Path) {
     let runs: usize = std::env::var("STC_BENCH_COMP_RUNS")
@@ -171,15 +179,16 @@ fn compensation(dir: &Path) {
         sim["updates"], sim["arrival_updates"]
     );
     println!(
-        "  {:<9} {:>7} {:>7} {:>13} {:>7} {:>9} {:>12} {:>12} {:>11} {:>8}",
+        "  {:<9} {:>7} {:>7} {:>7} {:>13} {:>7} {:>9} {:>12} {:>12} {:>11} {:>8}",
         "bound",
         "updates",
+        "< 67 s",
         "arrival",
         "switch-sim ms",
         "d_rms",
         "final m",
         "rtt p50 ms",
-        "rtt p99 ms",
+        "rtt max ms",
         "bound p50",
         "exceeded"
     );
@@ -202,15 +211,16 @@ fn compensation(dir: &Path) {
                 * 1e3;
             switch_errors[i].push(switch_ms);
             println!(
-                "  {:<9} {:>7} {:>7} {:>13.1} {:>7.4} {:>9.4} {:>12} {:>12} {:>11} {:>8}",
+                "  {:<9} {:>7} {:>7} {:>7} {:>13.1} {:>7.4} {:>9.4} {:>12} {:>12} {:>11} {:>8}",
                 if i == 0 { "none" } else { "measured" },
                 s["updates"],
+                while_the_path_moves(&s),
                 s["arrival_updates"],
                 switch_ms,
                 s["d_rms_m"].as_f64().unwrap(),
                 s["final_distance_m"].as_f64().unwrap(),
                 ms(&link["round_trip"]["p50_s"]),
-                ms(&link["round_trip"]["p99_s"]),
+                ms(&link["round_trip"]["max_s"]),
                 ms(&link["compensation"]["bound"]["p50_s"]),
                 link["compensation"]["exceeded"]
                     .as_u64()
