@@ -335,7 +335,7 @@ impl Record {
     /// does not allow (a clock other than `sim`/`wall`, a negative Foxglove timestamp, a
     /// summary that is not an object), so that every message written matches its schema.
     pub fn to_json(&self, out: &mut Vec<u8>) -> Result<(), String> {
-        self.check()?;
+        self.validate()?;
         let result = match self {
             Record::Run(r) => serde_json::to_writer(&mut *out, r),
             Record::Plan(r) => serde_json::to_writer(&mut *out, r),
@@ -353,8 +353,10 @@ impl Record {
         result.map_err(|e| e.to_string())
     }
 
-    /// The schema constraints that serde cannot express.
-    fn check(&self) -> Result<(), String> {
+    /// Whether [`Record::to_json`] writes the record, without serialising it: every way it can
+    /// fail (the schema constraints that serde cannot express, and the non-finite floats that
+    /// `finite` refuses). Cheap: the monitor asks it of every message it queues for the trace.
+    pub fn validate(&self) -> Result<(), String> {
         fn finite(ok: bool) -> Result<(), String> {
             ok.then_some(())
                 .ok_or_else(|| "non-finite float cannot be written".to_string())
@@ -377,7 +379,14 @@ impl Record {
             Record::Command(c) => finite(c.is_finite()),
             Record::Controller(o) => finite(o.is_finite()),
             Record::GroundTruth(s) => finite(s.is_finite()),
-            Record::RobotPose(r) | Record::ReferencePose(r) => foxglove_time(&r.timestamp),
+            Record::ChannelLoad(l) => {
+                finite(l.accesses_per_s.is_finite() && l.channel_utilisation.is_finite())
+            }
+            Record::RobotPose(r) | Record::ReferencePose(r) => {
+                let (p, q) = (r.pose.position, r.pose.orientation);
+                finite([p.x, p.y, p.z, q.x, q.y, q.z, q.w].iter().all(|v| v.is_finite()))?;
+                foxglove_time(&r.timestamp)
+            }
             Record::Log(r) => foxglove_time(&r.timestamp),
             Record::Summary(v) if !v.is_object() => Err("the summary is not a JSON object".to_string()),
             _ => Ok(()),

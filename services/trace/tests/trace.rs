@@ -269,6 +269,13 @@ fn non_finite_and_out_of_schema_records_are_refused() {
     let mut writer = TraceWriter::create(&path).unwrap();
     let good = ground_truth(1);
     writer.write(&Record::GroundTruth(good), 1).unwrap();
+    for ok in [
+        Record::GroundTruth(good),
+        Record::ChannelLoad(channel_load(1)),
+        Record::RobotPose(PoseInFrame::from_planar(0, 1.0, 2.0, 0.5)),
+    ] {
+        assert_eq!(ok.validate(), Ok(()), "{ok:?}");
+    }
 
     let mut refused: Vec<Record> = Vec::new();
     for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
@@ -301,6 +308,8 @@ fn non_finite_and_out_of_schema_records_are_refused() {
     refused.push(Record::Log(Log::new(-5, LogLevel::Info, "a", "b")));
     refused.push(Record::Summary(serde_json::json!([1, 2])));
     for record in &refused {
+        // `validate` refuses, without serialising, exactly what the writer refuses.
+        assert!(record.validate().is_err(), "{record:?}");
         let err = writer.write(record, 10).unwrap_err();
         assert!(
             matches!(err, TraceError::InvalidRecord { .. }),

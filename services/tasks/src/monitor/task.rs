@@ -505,7 +505,7 @@ impl MonitorTask {
 /// Queues a message for the trace, if it can be written (a non-finite value cannot; the
 /// message was refused and counted anyway).
 fn record(items: &mut Vec<(u32, Nanos, Record)>, robot: u32, t: Nanos, r: Record) {
-    if r.to_json(&mut Vec::new()).is_ok() {
+    if r.validate().is_ok() {
         items.push((robot, t, r));
     }
 }
