@@ -168,10 +168,11 @@ impl MonitorTask {
         }
     }
 
-    fn logics(&self) -> Vec<&MonitorLogic> {
+    /// The robots recorded.
+    fn robots(&self) -> u32 {
         match &self.record {
-            Accounts::One(l) => vec![l],
-            Accounts::Fleet(f) => f.robots.iter().collect(),
+            Accounts::One(_) => 1,
+            Accounts::Fleet(f) => f.robots.len() as u32,
         }
     }
 
@@ -356,8 +357,7 @@ impl MonitorTask {
     fn drained(&mut self, out: &mut Outbox<'_>) -> Result<()> {
         self.catch_up();
         let step = POSE_DECIMATION * self.metric_step;
-        let robots = self.logics().len() as u32;
-        for robot in 0..robots {
+        for robot in 0..self.robots() {
             let poses = self.logic(robot).map(|l| l.take_poses()).unwrap_or_default();
             for &(t, pose, reference) in &poses {
                 if t % step == 0 {
@@ -371,8 +371,12 @@ impl MonitorTask {
                 v.on_poses(&poses);
             }
         }
+        // The batch goes to the trace thread; the next starts at its size (one allocation per
+        // wake-up rather than a series of doublings, each a copy of the records so far).
+        let next = Vec::with_capacity(self.items.len());
+        let batch = std::mem::replace(&mut self.items, next);
         let trace = self.trace.as_mut().expect("the trace is open until stop");
-        trace.write(std::mem::take(&mut self.items))?;
+        trace.write(batch)?;
         if !self.finished {
             self.finish_if_complete()?;
         }
@@ -382,6 +386,9 @@ impl MonitorTask {
 
     /// Sends the live viewer the frames that are due.
     fn send_view(&mut self, out: &mut Outbox<'_>) {
+        if self.views.is_empty() {
+            return;
+        }
         let logics: Vec<&MonitorLogic> = match &self.record {
             Accounts::One(l) => vec![l],
             Accounts::Fleet(f) => f.robots.iter().collect(),
