@@ -453,6 +453,20 @@ impl BridgeTask {
             speed: ctx.args.speed,
             ..MeasuredBound::default()
         });
+        // The first update's bound comes from the clock exchange: wait (bounded) for a pong
+        // from every robot host before announcing Ready, so that the first measurement, which
+        // may follow the handshake within milliseconds, finds one.
+        if measured.is_some() {
+            let deadline = std::time::Instant::now() + Duration::from_secs(2);
+            while clocks.iter().any(|c| c.estimate().is_none()) && std::time::Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            if clocks.iter().any(|c| c.estimate().is_none()) {
+                tracing::warn!(
+                    "bridge: no clock-exchange round trip within 2 s: the first update is decided as sampled"
+                );
+            }
+        }
         eprintln!(
             "stc run --role {}: linked with {} over {}",
             match host {
