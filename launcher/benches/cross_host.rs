@@ -3,6 +3,10 @@
 //!
 //! 1. One whole sim run (`paper-reach` unless `STC_BENCH_PRESET`), split against one host:
 //!    wall time per run, median and min of `STC_BENCH_RUNS` (default 5) each.
+//! 1b. One update's round trip in lockstep, at the plant (the interval between consecutive
+//!    measurement publishes, `paper-track --trigger periodic:0.01`, 8 000 updates, 3 runs each,
+//!    interleaved): split over two hosts against one host, p50 and p99. Needs the plant's
+//!    probe: `cargo bench --bench cross_host --features probes` (skipped without).
 //! 2. Per update on the wall clock (`paper-experiment --clock wall --speed 4`, split): the
 //!    link's round trip (measurement sent → its command received, robot clock), uplink and
 //!    downlink delay p50 / p99 / max from the `link` section of the centre's summary.json;
@@ -31,15 +35,68 @@ fn free_endpoint() -> String {
 }
 
 fn one_host(dir: &Path, args: &[&str]) -> Duration {
+    one_host_in(dir, args).0
+}
+
+fn one_host_in(dir: &Path, args: &[&str]) -> (Duration, std::path::PathBuf) {
     let out = dir.join(format!("one-{}", rand_suffix()));
     let start = Instant::now();
     let o = stc()
         .args(["run", "--out", &out.to_string_lossy(), "--json"])
         .args(args)
+        .env(PROBE_ENV, "measurement")
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    start.elapsed()
+    (start.elapsed(), out)
+}
+
+/// The plant's probe (feature `probes`): the instant of each measurement publish.
+const PROBE_ENV: &str = "STC_PROBE_TOPIC";
+const PROBE_FILE: &str = "plant-publish-times.txt";
+
+/// The intervals between consecutive measurement publishes the plant's probe wrote in `dir`
+/// (ns), or `None` without the probe.
+fn intervals(dir: &Path) -> Option<Vec<i64>> {
+    let text = std::fs::read_to_string(dir.join(PROBE_FILE)).ok()?;
+    let t: Vec<i64> = text.lines().filter_map(|l| l.parse().ok()).collect();
+    Some(t.windows(2).map(|w| w[1] - w[0]).collect())
+}
+
+/// Section 1b: one update's round trip in lockstep, one host against split.
+fn lockstep_round_trip(dir: &Path) {
+    let args = ["--preset", "paper-track", "--trigger", "periodic:0.01"];
+    let (mut one, mut two) = (Vec::new(), Vec::new());
+    for _ in 0..3 {
+        let (_, out) = one_host_in(dir, &args);
+        let (_, _, robot_out) = split_dirs(dir, &args, &[]);
+        match (intervals(&out), intervals(&robot_out)) {
+            (Some(a), Some(b)) => {
+                one.extend(a);
+                two.extend(b);
+            }
+            _ => {
+                println!(
+                    "one update in lockstep: skipped (build with `--features probes` for the plant's probe)"
+                );
+                return;
+            }
+        }
+    }
+    let q = |v: &mut Vec<i64>, num: usize| {
+        v.sort_unstable();
+        v[(num * v.len()).div_ceil(100).max(1) - 1] as f64 / 1e3
+    };
+    println!("one update in lockstep, at the plant (paper-track, periodic 10 ms, 3 × 8 000 updates each, interleaved):");
+    let (p50_one, p99_one) = (q(&mut one, 50), q(&mut one, 99));
+    let (p50_two, p99_two) = (q(&mut two, 50), q(&mut two, 99));
+    println!("  one host (iceoryx2)      p50 {p50_one:>9.1} µs   p99 {p99_one:>9.1} µs");
+    println!("  split (Zenoh, loopback)  p50 {p50_two:>9.1} µs   p99 {p99_two:>9.1} µs");
+    println!(
+        "  split / one host         p50 {:>9.2}×    p99 {:>9.2}×",
+        p50_two / p50_one,
+        p99_two / p99_one
+    );
 }
 
 fn split(dir: &Path, args: &[&str]) -> (Duration, std::path::PathBuf) {
@@ -47,6 +104,16 @@ fn split(dir: &Path, args: &[&str]) -> (Duration, std::path::PathBuf) {
 }
 
 fn split_with(dir: &Path, args: &[&str], centre_args: &[&str]) -> (Duration, std::path::PathBuf) {
+    let (took, centre, _) = split_dirs(dir, args, centre_args);
+    (took, centre)
+}
+
+/// A split run: how long it took, the centre's and the robot host's output folders.
+fn split_dirs(
+    dir: &Path,
+    args: &[&str],
+    centre_args: &[&str],
+) -> (Duration, std::path::PathBuf, std::path::PathBuf) {
     let ep = free_endpoint();
     let tag = rand_suffix();
     let c_out = dir.join(format!("centre-{tag}"));
@@ -80,12 +147,13 @@ fn split_with(dir: &Path, args: &[&str], centre_args: &[&str]) -> (Duration, std
             &r_out.to_string_lossy(),
         ])
         .args(args)
+        .env(PROBE_ENV, "measurement")
         .stderr(Stdio::null())
         .output()
         .unwrap();
     let c_status = c.wait().unwrap();
     assert!(r.status.success() && c_status.success(), "split run failed");
-    (start.elapsed(), c_out)
+    (start.elapsed(), c_out, r_out)
 }
 
 fn rand_suffix() -> String {
@@ -124,6 +192,8 @@ fn main() {
         median(&mut b).as_secs_f64(),
         min_b.as_secs_f64()
     );
+
+    lockstep_round_trip(dir.path());
 
     let wall = ["--preset", "paper-experiment", "--clock", "wall", "--speed", "4"];
     let (_, out) = split(dir.path(), &wall);
@@ -167,6 +237,9 @@ fn compensation(dir: &Path) {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(3);
+    if runs == 0 {
+        return;
+    }
     let sim = stc()
         .args(["simulate", "--preset", "paper-experiment", "--json"])
         .output()
