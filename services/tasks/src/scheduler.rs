@@ -282,16 +282,20 @@ impl SchedulerLogic {
         }
         self.next_measurement.advance();
         let (t_decide, state) = self.decision(m);
-        let served = Served {
+        Ok(self.serve_once_planned(Served {
             m: *m,
             t_decide,
             state,
-        };
+        }))
+    }
+
+    /// Serves a measurement, or keeps it until the plan is known.
+    fn serve_once_planned(&mut self, served: Served) -> Option<Wake> {
         if self.plan.is_none() {
             self.waiting = Some(served);
-            return Ok(None);
+            return None;
         }
-        Ok(Some(self.serve(served)))
+        Some(self.serve(served))
     }
 
     /// A measurement transmission over the emulated channel: the second copy of a duplicate
@@ -337,16 +341,11 @@ impl SchedulerLogic {
             }
             CentreNext::Decide { t_decide, state } => {
                 self.next_measurement.advance();
-                let served = Served {
+                Ok(self.serve_once_planned(Served {
                     m: *m,
                     t_decide,
                     state,
-                };
-                if self.plan.is_none() {
-                    self.waiting = Some(served);
-                    return Ok(None);
-                }
-                Ok(Some(self.serve(served)))
+                }))
             }
         }
     }
