@@ -234,6 +234,16 @@ fn wait_for_services(needle: &str, count: usize) -> Vec<(u32, String)> {
     }
 }
 
+/// Waits (at most 20 s) until the run in `out` has its trace: the monitor is built, so the run
+/// starts as soon as every service is ready. On a loaded machine the services' processes
+/// exist well before that, and a test that acts on the running loop must not act earlier.
+fn wait_for_trace(out: &Path) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !out.join("trace.mcap").exists() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
 fn wait_with_deadline(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
     let deadline = Instant::now() + limit;
     loop {
@@ -265,6 +275,7 @@ fn a_killed_service_stops_the_run_and_the_next_run_works() {
     ]);
     let services = wait_for_services(&out_s, 5);
     assert_eq!(services.len(), 5, "{services:?}");
+    wait_for_trace(&out);
     std::thread::sleep(Duration::from_millis(300));
     let (plant, _) = services
         .iter()
@@ -315,6 +326,7 @@ fn sigterm_stops_everything_cleanly_and_finalises_the_trace() {
         &out_s,
     ]);
     assert_eq!(wait_for_services(&out_s, 5).len(), 5);
+    wait_for_trace(&out);
     std::thread::sleep(Duration::from_millis(500));
     unsafe {
         libc::kill(launcher.id() as i32, libc::SIGTERM);
@@ -592,6 +604,7 @@ fn a_silent_remote_centre_makes_the_plant_stop_the_robot() {
         "--json",
     ]);
     let services = wait_for_services(&out_s, 5);
+    wait_for_trace(&out);
     let (scheduler, _) = services
         .iter()
         .find(|(_, c)| c.contains("service scheduler"))
@@ -658,6 +671,7 @@ fn run_killing(dir: &Path, victim: &str, extra: &[&str]) -> (Output, PathBuf) {
     let services = wait_for_services(&out_s, 5);
     assert_eq!(services.len(), 5, "{services:?}");
     // The loop is running once the trace has been created and the run started.
+    wait_for_trace(&out);
     std::thread::sleep(Duration::from_millis(600));
     sigkill(pid_of(&services, victim));
     let o = wait_for_output(launcher, Duration::from_secs(60));
@@ -776,6 +790,7 @@ fn exceeding_max_restarts_ends_the_run_with_an_error() {
     args.extend(["--out", &out_s, "--restart", "on-failure", "--max-restarts", "1"]);
     let launcher = spawn_run(&args);
     let services = wait_for_services(&out_s, 5);
+    wait_for_trace(&out);
     std::thread::sleep(Duration::from_millis(600));
     let first = pid_of(&services, "controller");
     sigkill(first);
