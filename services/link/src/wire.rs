@@ -11,9 +11,10 @@
 //! too long); [`decode`] never panics, whatever the bytes, and refuses a malformed frame with a
 //! typed [`WireError`]. Both run the same validation ([`validate`]).
 //!
-//! Why this file is long: the encoder and decoder of every cross-host frame, field by field,
-//! next to each other so that the byte layout of docs/WIRE.md is checked in one place; a fifth
-//! is the round-trip and refusal tests.
+//! Why this file is long: the envelope, the validation and the encoder and decoder of every
+//! cross-host frame next to each other (the fixed layouts declared once each, `wire_layout!`),
+//! so that the byte layout of docs/WIRE.md is checked in one place; a third is the round-trip
+//! and refusal tests.
 
 use ipc_types::messages::{
     Command, GroundTruthHeader, Header, LinkInfo, Measurement, PoseSampleWire, RunCommand, RunControl,
@@ -640,160 +641,115 @@ impl<'a> Reader<'a> {
     }
 }
 
-// --- field-by-field encoders (exhaustive destructuring: a new field fails to compile) ------
+// --- fixed layouts: one declaration per message, in wire order ------------------------------
 
-fn put_header(w: &mut Writer, h: &Header) {
-    let Header { t_ns, seq } = *h;
-    w.i64(t_ns);
-    w.u64(seq);
+/// A value with a fixed little-endian layout on the wire.
+trait Wire: Sized {
+    fn put(&self, w: &mut Writer);
+    fn get(r: &mut Reader) -> Result<Self, WireError>;
 }
 
-fn get_header(r: &mut Reader) -> Result<Header, WireError> {
-    Ok(Header {
-        t_ns: r.i64()?,
-        seq: r.u64()?,
-    })
-}
-
-fn put_link(w: &mut Writer, l: &LinkInfo) {
-    let LinkInfo {
-        link_seq,
-        send_ns,
-        arrival_ns,
-        attempt,
-        delivered,
-        duplicate,
-    } = *l;
-    w.u64(link_seq);
-    w.i64(send_ns);
-    w.i64(arrival_ns);
-    w.u32(attempt);
-    w.u8(delivered);
-    w.u8(duplicate);
-    w.zeros(2);
-}
-
-fn get_link(r: &mut Reader) -> Result<LinkInfo, WireError> {
-    let l = LinkInfo {
-        link_seq: r.u64()?,
-        send_ns: r.i64()?,
-        arrival_ns: r.i64()?,
-        attempt: r.u32()?,
-        delivered: r.u8()?,
-        duplicate: r.u8()?,
+macro_rules! wire_primitive {
+    ($($ty:ident),*) => {
+        $(impl Wire for $ty {
+            fn put(&self, w: &mut Writer) {
+                w.$ty(*self);
+            }
+            fn get(r: &mut Reader) -> Result<Self, WireError> {
+                r.$ty()
+            }
+        })*
     };
-    r.reserved(2)?;
-    Ok(l)
 }
 
-fn put_measurement(w: &mut Writer, m: &Measurement) {
-    let Measurement {
-        header,
-        sample_time_ns,
-        x,
-        y,
-        theta,
-        update_index,
-        held_v,
-        held_w,
-        link,
-    } = *m;
-    put_header(w, &header);
-    w.i64(sample_time_ns);
-    w.f64(x);
-    w.f64(y);
-    w.f64(theta);
-    w.u64(update_index);
-    w.f64(held_v);
-    w.f64(held_w);
-    put_link(w, &link);
+wire_primitive!(u8, u32, i32, u64, i64, f64);
+
+impl<const N: usize> Wire for [u64; N] {
+    fn put(&self, w: &mut Writer) {
+        for v in self {
+            w.u64(*v);
+        }
+    }
+    fn get(r: &mut Reader) -> Result<Self, WireError> {
+        let mut out = [0u64; N];
+        for v in &mut out {
+            *v = r.u64()?;
+        }
+        Ok(out)
+    }
 }
 
-fn get_measurement(r: &mut Reader) -> Result<Measurement, WireError> {
-    Ok(Measurement {
-        header: get_header(r)?,
-        sample_time_ns: r.i64()?,
-        x: r.f64()?,
-        y: r.f64()?,
-        theta: r.f64()?,
-        update_index: r.u64()?,
-        held_v: r.f64()?,
-        held_w: r.f64()?,
-        link: get_link(r)?,
-    })
+/// The layout of a struct: its fields in wire order, each optionally followed by `pad N`
+/// reserved zero bytes (written as 0, refused unless 0). The encoder destructures the struct
+/// and the decoder builds it, both exhaustively: a field added to the type and not here fails
+/// to compile.
+macro_rules! wire_layout {
+    ($ty:ident { $($field:ident $(pad $pad:literal)?),* $(,)? }) => {
+        impl Wire for $ty {
+            fn put(&self, w: &mut Writer) {
+                let $ty { $($field),* } = *self;
+                $(
+                    Wire::put(&$field, w);
+                    $(w.zeros($pad);)?
+                )*
+            }
+            fn get(r: &mut Reader) -> Result<Self, WireError> {
+                $(
+                    let $field = Wire::get(r)?;
+                    $(r.reserved($pad)?;)?
+                )*
+                Ok($ty { $($field),* })
+            }
+        }
+    };
 }
 
-fn put_command(w: &mut Writer, c: &Command) {
-    let Command {
-        header,
-        update_index,
-        v,
-        w: omega,
-        t_k_ns,
-        t_next_ns,
-        apply_from_ns,
-        link,
-    } = *c;
-    put_header(w, &header);
-    w.u64(update_index);
-    w.f64(v);
-    w.f64(omega);
-    w.i64(t_k_ns);
-    w.i64(t_next_ns);
-    w.i64(apply_from_ns);
-    put_link(w, &link);
-}
-
-fn get_command(r: &mut Reader) -> Result<Command, WireError> {
-    Ok(Command {
-        header: get_header(r)?,
-        update_index: r.u64()?,
-        v: r.f64()?,
-        w: r.f64()?,
-        t_k_ns: r.i64()?,
-        t_next_ns: r.i64()?,
-        apply_from_ns: r.i64()?,
-        link: get_link(r)?,
-    })
-}
+wire_layout!(Header { t_ns, seq });
+wire_layout!(LinkInfo { link_seq, send_ns, arrival_ns, attempt, delivered, duplicate pad 2 });
+wire_layout!(Measurement {
+    header,
+    sample_time_ns,
+    x,
+    y,
+    theta,
+    update_index,
+    held_v,
+    held_w,
+    link
+});
+wire_layout!(Command {
+    header,
+    update_index,
+    v,
+    w,
+    t_k_ns,
+    t_next_ns,
+    apply_from_ns,
+    link
+});
+wire_layout!(GroundTruthHeader {
+    header,
+    interval_index,
+    updates_before,
+    interval_start_ns,
+    interval_end_ns,
+    is_final pad 3,
+});
+wire_layout!(PoseSampleWire { t_ns, x, y, theta });
+wire_layout!(RunControl { header, command, service pad 2, signal, exit_code, instance });
+wire_layout!(Status { header, service, state pad 2, instance, published, received, events });
 
 fn put_ground_truth(w: &mut Writer, h: &GroundTruthHeader, samples: &[PoseSampleWire]) {
-    let GroundTruthHeader {
-        header,
-        interval_index,
-        updates_before,
-        interval_start_ns,
-        interval_end_ns,
-        is_final,
-    } = *h;
-    put_header(w, &header);
-    w.u64(interval_index);
-    w.u64(updates_before);
-    w.i64(interval_start_ns);
-    w.i64(interval_end_ns);
-    w.u8(is_final);
-    w.zeros(3);
+    h.put(w);
     // `validate` bounds the count to MAX_PAYLOAD_LEN / 32 < u32::MAX.
     w.u32(samples.len() as u32);
     for s in samples {
-        let PoseSampleWire { t_ns, x, y, theta } = *s;
-        w.i64(t_ns);
-        w.f64(x);
-        w.f64(y);
-        w.f64(theta);
+        s.put(w);
     }
 }
 
 fn get_ground_truth(r: &mut Reader) -> Result<(GroundTruthHeader, Vec<PoseSampleWire>), WireError> {
-    let h = GroundTruthHeader {
-        header: get_header(r)?,
-        interval_index: r.u64()?,
-        updates_before: r.u64()?,
-        interval_start_ns: r.i64()?,
-        interval_end_ns: r.i64()?,
-        is_final: r.u8()?,
-    };
-    r.reserved(3)?;
+    let h = GroundTruthHeader::get(r)?;
     let count = r.u32()? as usize;
     let expected = count
         .checked_mul(size::POSE_SAMPLE)
@@ -807,94 +763,9 @@ fn get_ground_truth(r: &mut Reader) -> Result<(GroundTruthHeader, Vec<PoseSample
     }
     let mut samples = Vec::with_capacity(count);
     for _ in 0..count {
-        samples.push(PoseSampleWire {
-            t_ns: r.i64()?,
-            x: r.f64()?,
-            y: r.f64()?,
-            theta: r.f64()?,
-        });
+        samples.push(PoseSampleWire::get(r)?);
     }
     Ok((h, samples))
-}
-
-fn put_run_control(w: &mut Writer, c: &RunControl) {
-    let RunControl {
-        header,
-        command,
-        service,
-        signal,
-        exit_code,
-        instance,
-    } = *c;
-    put_header(w, &header);
-    w.u8(command);
-    w.u8(service);
-    w.zeros(2);
-    w.i32(signal);
-    w.i32(exit_code);
-    w.u32(instance);
-}
-
-fn get_run_control(r: &mut Reader) -> Result<RunControl, WireError> {
-    let header = get_header(r)?;
-    let command = r.u8()?;
-    let service = r.u8()?;
-    r.reserved(2)?;
-    Ok(RunControl {
-        header,
-        command,
-        service,
-        signal: r.i32()?,
-        exit_code: r.i32()?,
-        instance: r.u32()?,
-    })
-}
-
-fn put_status(w: &mut Writer, s: &Status) {
-    let Status {
-        header,
-        service,
-        state,
-        instance,
-        published,
-        received,
-        events,
-    } = *s;
-    put_header(w, &header);
-    w.u8(service);
-    w.u8(state);
-    w.zeros(2);
-    w.u32(instance);
-    for v in published.iter().chain(received.iter()).chain(events.iter()) {
-        w.u64(*v);
-    }
-}
-
-fn get_status(r: &mut Reader) -> Result<Status, WireError> {
-    let header = get_header(r)?;
-    let service = r.u8()?;
-    let state = r.u8()?;
-    r.reserved(2)?;
-    let instance = r.u32()?;
-    let mut published = [0u64; COUNT_SLOTS];
-    let mut received = [0u64; COUNT_SLOTS];
-    let mut events = [0u64; StatusEvent::COUNT];
-    for v in published
-        .iter_mut()
-        .chain(received.iter_mut())
-        .chain(events.iter_mut())
-    {
-        *v = r.u64()?;
-    }
-    Ok(Status {
-        header,
-        service,
-        state,
-        instance,
-        published,
-        received,
-        events,
-    })
 }
 
 fn put_robots(w: &mut Writer, robots: &[u32]) {
@@ -1164,11 +1035,11 @@ pub fn encode(envelope: &Envelope, message: &Message, out: &mut Vec<u8>) -> Resu
     match message {
         Message::Hello(h) => put_hello(&mut w, h),
         Message::Welcome(m) => put_welcome(&mut w, m),
-        Message::Measurement(m) => put_measurement(&mut w, m),
-        Message::Command(c) => put_command(&mut w, c),
+        Message::Measurement(m) => m.put(&mut w),
+        Message::Command(c) => c.put(&mut w),
         Message::GroundTruth(h, s) => put_ground_truth(&mut w, h, s),
-        Message::RunControl(c) => put_run_control(&mut w, c),
-        Message::Status(s) => put_status(&mut w, s),
+        Message::RunControl(c) => c.put(&mut w),
+        Message::Status(s) => s.put(&mut w),
         Message::ClockPing(p) => w.i64(p.t1_ns),
         Message::ClockPong(p) => {
             let ClockPong {
@@ -1286,14 +1157,14 @@ pub fn decode(bytes: &[u8]) -> Result<Frame, WireError> {
     let message = match kind {
         Kind::Hello => Message::Hello(get_hello(&mut r)?),
         Kind::Welcome => Message::Welcome(get_welcome(&mut r)?),
-        Kind::Measurement => Message::Measurement(get_measurement(&mut r)?),
-        Kind::Command => Message::Command(get_command(&mut r)?),
+        Kind::Measurement => Message::Measurement(Measurement::get(&mut r)?),
+        Kind::Command => Message::Command(Command::get(&mut r)?),
         Kind::GroundTruth => {
             let (h, s) = get_ground_truth(&mut r)?;
             Message::GroundTruth(h, s)
         }
-        Kind::RunControl => Message::RunControl(get_run_control(&mut r)?),
-        Kind::Status => Message::Status(get_status(&mut r)?),
+        Kind::RunControl => Message::RunControl(RunControl::get(&mut r)?),
+        Kind::Status => Message::Status(Status::get(&mut r)?),
         Kind::ClockPing => Message::ClockPing(ClockPing { t1_ns: r.i64()? }),
         Kind::ClockPong => Message::ClockPong(ClockPong {
             ping_seq: r.u64()?,
