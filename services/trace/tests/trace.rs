@@ -743,6 +743,9 @@ fn cuts_of_a_small_trace_read_a_prefix() {
     let cut = dir.path().join("cut.mcap");
     let mut last = 0;
     for len in (0..=size).filter(|&len| len % 5 == 0 || near_boundary(len)) {
+        // A new file each time: truncating and rewriting one makes ext4 flush it on close
+        // (auto_da_alloc), most of this test's time.
+        let _ = std::fs::remove_file(&cut);
         std::fs::write(&cut, &bytes[..len]).unwrap();
         match read_trace(&cut) {
             Err(TraceError::NotMcap { .. }) if len < 8 => {}
