@@ -3,10 +3,11 @@
 //!
 //! 1. One whole sim run (`paper-reach` unless `STC_BENCH_PRESET`), split against one host:
 //!    wall time per run, median and min of `STC_BENCH_RUNS` (default 5) each.
-//! 1b. One update's round trip in lockstep, at the plant (the interval between consecutive
-//!    measurement publishes, `paper-track --trigger periodic:0.01`, 8 000 updates, 3 runs each,
-//!    interleaved): split over two hosts against one host, p50 and p99. Needs the plant's
-//!    probe: `cargo bench --bench cross_host --features probes` (skipped without).
+//!
+//!    Then one update's round trip in lockstep, at the plant (the interval between consecutive
+//!    measurement publishes, `paper-track --trigger periodic:0.01`, 8 000 updates, 3 runs
+//!    each, interleaved): split over two hosts against one host, p50 and p99. Needs the
+//!    plant's probe: `cargo bench --bench cross_host --features probes` (skipped without).
 //! 2. Per update on the wall clock (`paper-experiment --clock wall --speed 4`, split): the
 //!    link's round trip (measurement sent → its command received, robot clock), uplink and
 //!    downlink delay p50 / p99 / max from the `link` section of the centre's summary.json;
