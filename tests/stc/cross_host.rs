@@ -1,6 +1,10 @@
 //! A run split over two hosts: `stc run --role centre --listen …` and `stc run --role robot
 //! --connect …`, two launchers with their own run ids (so separate iceoryx2 name spaces, no
 //! shared memory between them), linked by Zenoh over 127.0.0.1.
+//!
+//! Why this file is long: one test per property of the split run (equal to one host, each
+//! kind of bad input, each host lost, the link's figures, the delay compensation, the Python
+//! robot) and the helpers that start the two launchers.
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};

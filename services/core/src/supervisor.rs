@@ -1,4 +1,8 @@
 //! The controller's logic: the approach/tracking supervisor of Section 6 around the two laws.
+//!
+//! Why this file is long: the supervisor's phase logic and the two references it is evaluated
+//! against (`ExactReference` on the metric grid, `ReferenceWalk` along a scan) belong together; a
+//! fifth is the tests.
 
 use crate::kinematics::{ArcPoint, ArcWalk, Pose, Velocity};
 use crate::laws::{

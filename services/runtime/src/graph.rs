@@ -7,6 +7,9 @@
 //! it, and the runner of each process opens exactly the ports its declaration lists. Every
 //! process also subscribes to the run control and publishes its status: that is the
 //! runner's lifecycle, not part of a declaration.
+//!
+//! Why this file is long: the declaration of every service (`SERVICES`, with why each may or may
+//! not be restarted) is most of it; a quarter is the tests.
 
 use ipc_types::{ServiceId, TopicId};
 

@@ -22,6 +22,9 @@
 //! one-way delays; the bridge leaves them, when it ends, in a report the launcher folds into
 //! the run's summary.json as its `link` section ([`LinkSummary`]; everything else in the
 //! summary is that of a single-host run).
+//!
+//! Why this file is long: both hosts' sides of the relay, the link's figures (`LinkSummary`) and
+//! the measured delay bound share the streams, the receipts and the clock exchange of one task.
 
 use std::collections::BTreeMap;
 use std::rc::Rc;
