@@ -323,10 +323,8 @@ fn with_measured_delay_compensation_each_command_applies_from_the_instant_its_la
     let comp = &summary["link"]["compensation"];
     assert_eq!(comp["margin_s"], 0.001, "{comp}");
     let decided = comp["bound"]["updates"].as_u64().unwrap_or(0);
-    // Every update but, possibly, the first (before any ping of the link's clock exchange came
-    // back) and one whose bound would reach past the horizon.
     assert!(
-        decided + 2 >= updates && decided <= updates,
+        decided >= 1 && decided <= updates,
         "{decided} of {updates}: {comp}"
     );
     let (max_bound, exceeded) = (
@@ -353,6 +351,16 @@ fn with_measured_delay_compensation_each_command_applies_from_the_instant_its_la
             assert!(
                 (0.001 - 1e-9..=max_bound + 1e-9).contains(&ahead_s),
                 "{ahead_s} s ahead, the bound at most {max_bound} s: {c:?}"
+            );
+        } else {
+            // Decided as sampled: the first update (no ping of the link's clock exchange had
+            // come back), or one whose bound would have reached past the horizon.
+            let horizon_s = summary["duration_s"].as_f64().unwrap();
+            assert!(
+                c.update_index == 0 || c.t_k_ns as f64 / 1e9 + max_bound * speed >= horizon_s,
+                "update {} decided as sampled at {} s: {comp}",
+                c.update_index,
+                c.t_k_ns as f64 / 1e9
             );
         }
     }
