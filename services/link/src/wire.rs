@@ -68,7 +68,7 @@ pub mod size {
 }
 
 // The wire sizes equal the in-memory sizes of the ipc-types structs today; if a struct gains,
-// loses or resizes a field, the build fails here (and the field-by-field encoders below stop
+// loses or resizes a field, the build fails here (and its `wire_layout!` below stops
 // compiling), so the wire format cannot drift silently.
 const _: () = {
     use core::mem::size_of;
@@ -85,57 +85,61 @@ const _: () = {
     assert!(StatusEvent::COUNT == 4);
 };
 
-/// The message kind, byte 6 of the header.
-#[repr(u8)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Kind {
-    /// Handshake, robot host → centre.
-    Hello = 1,
-    /// Handshake answer, centre → robot host.
-    Welcome = 2,
-    /// Uplink: a measurement, robot → centre.
-    Measurement = 3,
-    /// Downlink: a command, centre → robot.
-    Command = 4,
-    /// Ground truth of one interval (simulation only), robot → centre.
-    GroundTruth = 5,
-    /// Run control (Start, Stop, Rejoined, Finish), centre → robots.
-    RunControl = 6,
-    /// A service's status (Ready, Done, Failed) with its counts, robot host → centre.
-    Status = 7,
-    /// Clock exchange request.
-    ClockPing = 8,
-    /// Clock exchange answer.
-    ClockPong = 9,
-    /// Receipt of a downlink message, robot → centre (for the downlink delay).
-    Receipt = 10,
+/// A one-byte code of the wire: the enum with its codes, every value in code order (`ALL`),
+/// `code` and `from_code` (`None` for a code no value has).
+macro_rules! wire_code {
+    ($(#[$meta:meta])* pub enum $name:ident { $($(#[$vmeta:meta])* $variant:ident = $code:literal,)* }) => {
+        $(#[$meta])*
+        #[repr(u8)]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        pub enum $name {
+            $($(#[$vmeta])* $variant = $code,)*
+        }
+
+        impl $name {
+            /// Every value, in code order.
+            pub const ALL: [$name; [$($code),*].len()] = [$($name::$variant),*];
+
+            /// The wire code.
+            pub const fn code(self) -> u8 {
+                self as u8
+            }
+
+            /// The value of a wire code, if valid.
+            pub fn from_code(code: u8) -> Option<Self> {
+                Self::ALL.iter().copied().find(|v| v.code() == code)
+            }
+        }
+    };
+}
+
+wire_code! {
+    /// The message kind, byte 6 of the header.
+    pub enum Kind {
+        /// Handshake, robot host → centre.
+        Hello = 1,
+        /// Handshake answer, centre → robot host.
+        Welcome = 2,
+        /// Uplink: a measurement, robot → centre.
+        Measurement = 3,
+        /// Downlink: a command, centre → robot.
+        Command = 4,
+        /// Ground truth of one interval (simulation only), robot → centre.
+        GroundTruth = 5,
+        /// Run control (Start, Stop, Rejoined, Finish), centre → robots.
+        RunControl = 6,
+        /// A service's status (Ready, Done, Failed) with its counts, robot host → centre.
+        Status = 7,
+        /// Clock exchange request.
+        ClockPing = 8,
+        /// Clock exchange answer.
+        ClockPong = 9,
+        /// Receipt of a downlink message, robot → centre (for the downlink delay).
+        Receipt = 10,
+    }
 }
 
 impl Kind {
-    /// Every kind, in code order.
-    pub const ALL: [Kind; 10] = [
-        Kind::Hello,
-        Kind::Welcome,
-        Kind::Measurement,
-        Kind::Command,
-        Kind::GroundTruth,
-        Kind::RunControl,
-        Kind::Status,
-        Kind::ClockPing,
-        Kind::ClockPong,
-        Kind::Receipt,
-    ];
-
-    /// The wire code.
-    pub const fn code(self) -> u8 {
-        self as u8
-    }
-
-    /// The kind of a wire code, if known.
-    pub fn from_code(code: u8) -> Option<Self> {
-        Self::ALL.iter().copied().find(|k| k.code() == code)
-    }
-
     /// Lower-case name, for errors and logs.
     pub const fn name(self) -> &'static str {
         match self {
@@ -159,100 +163,47 @@ impl core::fmt::Display for Kind {
     }
 }
 
-/// The role of a host in a handshake.
-#[repr(u8)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Role {
-    /// A robot host (plant side).
-    Robot = 1,
-    /// The remote centre.
-    Centre = 2,
-}
-
-impl Role {
-    /// The wire code.
-    pub const fn code(self) -> u8 {
-        self as u8
-    }
-
-    /// The role of a wire code, if valid.
-    pub fn from_code(code: u8) -> Option<Self> {
-        match code {
-            1 => Some(Role::Robot),
-            2 => Some(Role::Centre),
-            _ => None,
-        }
+wire_code! {
+    /// The role of a host in a handshake.
+    pub enum Role {
+        /// A robot host (plant side).
+        Robot = 1,
+        /// The remote centre.
+        Centre = 2,
     }
 }
 
-/// The clock a run uses, compared by the handshake.
-#[repr(u8)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum ClockKind {
-    /// Lockstep simulated time.
-    Sim = 0,
-    /// The wall clock.
-    Wall = 1,
-}
-
-impl ClockKind {
-    /// The wire code.
-    pub const fn code(self) -> u8 {
-        self as u8
-    }
-
-    /// The clock of a wire code, if valid.
-    pub fn from_code(code: u8) -> Option<Self> {
-        match code {
-            0 => Some(ClockKind::Sim),
-            1 => Some(ClockKind::Wall),
-            _ => None,
-        }
+wire_code! {
+    /// The clock a run uses, compared by the handshake.
+    pub enum ClockKind {
+        /// Lockstep simulated time.
+        Sim = 0,
+        /// The wall clock.
+        Wall = 1,
     }
 }
 
-/// The centre's answer to a [`Hello`].
-#[repr(u8)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Verdict {
-    /// The robot is part of the run; the run parameters in the [`Welcome`] apply.
-    Accepted = 0,
-    /// The two hosts hold different scenarios (their hashes differ).
-    ScenarioMismatch = 1,
-    /// The hello came in another wire version.
-    WireVersionMismatch = 2,
-    /// A robot id the run does not have.
-    UnknownRobot = 3,
-    /// A robot id another host already claimed.
-    DuplicateRobot = 4,
-    /// The hosts run different clocks (sim against wall).
-    ClockMismatch = 5,
-    /// The hello did not come from a robot host.
-    WrongRole = 6,
+wire_code! {
+    /// The centre's answer to a [`Hello`].
+    pub enum Verdict {
+        /// The robot is part of the run; the run parameters in the [`Welcome`] apply.
+        Accepted = 0,
+        /// The two hosts hold different scenarios (their hashes differ).
+        ScenarioMismatch = 1,
+        /// The hello came in another wire version.
+        WireVersionMismatch = 2,
+        /// A robot id the run does not have.
+        UnknownRobot = 3,
+        /// A robot id another host already claimed.
+        DuplicateRobot = 4,
+        /// The hosts run different clocks (sim against wall).
+        ClockMismatch = 5,
+        /// The hello did not come from a robot host.
+        WrongRole = 6,
+    }
 }
 
 impl Verdict {
-    /// Every verdict, in code order.
-    pub const ALL: [Verdict; 7] = [
-        Verdict::Accepted,
-        Verdict::ScenarioMismatch,
-        Verdict::WireVersionMismatch,
-        Verdict::UnknownRobot,
-        Verdict::DuplicateRobot,
-        Verdict::ClockMismatch,
-        Verdict::WrongRole,
-    ];
-
-    /// The wire code.
-    pub const fn code(self) -> u8 {
-        self as u8
-    }
-
-    /// The verdict of a wire code, if valid.
-    pub fn from_code(code: u8) -> Option<Self> {
-        Self::ALL.iter().copied().find(|v| v.code() == code)
-    }
-
     /// What the verdict means, for error messages.
     pub const fn describe(self) -> &'static str {
         match self {
