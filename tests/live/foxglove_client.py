@@ -120,7 +120,8 @@ def check_pose(msg, topic):
 async def stream(args):
     url = f"ws://{args.addr}/"
     want = set(EXPECTED) | {f"/robot{i}/{name}" for i in range(args.robots) for name in PER_ROBOT}
-    async with websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None) as ws:
+    # Unbounded receive queue: see garbage() (the checks after the loop read nothing more).
+    async with websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None, max_queue=None) as ws:
         check(ws.subprotocol == SUBPROTOCOL, f"negotiated {ws.subprotocol!r}")
         server_info, channels = await handshake(ws, want)
         for topic, ch in channels.items():
@@ -277,7 +278,10 @@ def raw_tcp(addr, payload, timeout=5.0):
 async def garbage(args):
     url = f"ws://{args.addr}/"
     answers = {}
-    async with websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None) as good:
+    # An unbounded receive queue: this client reads only at the end, and with websockets'
+    # default (16 frames) it stops reading the socket, so its close handshake waits its 10 s
+    # timeout for a close frame stuck behind unread data.
+    async with websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None, max_queue=None) as good:
         _, channels = await handshake(good, {"/viewer/stats"})
         stats_id = channels["/viewer/stats"]["id"]
         await good.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": stats_id}]}))

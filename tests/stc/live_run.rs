@@ -324,15 +324,16 @@ fn live_run_rejects_an_address_it_cannot_serve_with_exit_2_before_anything_start
 
 #[test]
 fn live_run_survives_a_client_sending_garbage() {
-    // Long enough on the wall clock for every kind of garbage to arrive during the run; the
-    // garbage client's first connection lets the run start.
+    // Long enough on the wall clock for every kind of garbage to arrive during the run (72 s
+    // of run time in 12 s; the garbage client takes ~5 s); the garbage client's first
+    // connection lets the run start.
     let mut run = LiveRun::start(&[
         "--preset",
         "paper-experiment",
         "--clock",
         "wall",
         "--speed",
-        "2",
+        "6",
         "--wait-for-client",
     ]);
     let o = run_checked(
