@@ -440,7 +440,7 @@ fn robot_ids_outside_the_fleet_or_off_a_robot_host_exit_2() {
 }
 
 /// A fleet of `robots` split over the centre and one robot host per entry of `hosts` (its
-/// `--robot-ids`), every side with `--peer-timeout 5`; their outputs, and how long it took.
+/// `--robot-ids`), every side with `--peer-timeout 3`; their outputs, and how long it took.
 fn fleet_hosts(robots: &str, hosts: &[&str]) -> (Output, Vec<Output>, Duration) {
     let dir = tempfile::tempdir().unwrap();
     let common = [
@@ -449,7 +449,7 @@ fn fleet_hosts(robots: &str, hosts: &[&str]) -> (Output, Vec<Output>, Duration) 
         "--robots",
         robots,
         "--peer-timeout",
-        "5",
+        "3",
     ];
     let ids: Vec<[&str; 2]> = hosts.iter().map(|ids| ["--robot-ids", *ids]).collect();
     let extra: Vec<&[&str]> = ids.iter().map(|a| a.as_slice()).collect();
@@ -583,15 +583,17 @@ fn kill_mid_run(victim: &str) -> (Output, PathBuf, Duration) {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let out = |n: &str| dir.join(n).to_string_lossy().to_string();
     let (co, ro) = (out("c"), out("r"));
-    let common = ["--preset", "paper-experiment", "--clock", "wall", "--speed", "1"];
+    let common = ["--preset", "paper-experiment", "--clock", "wall", "--speed", "4"];
     let mut c_args = vec!["run", "--role", "centre", "--listen", &endpoint, "--out", &co];
     c_args.extend(common);
     let mut r_args = vec!["run", "--role", "robot", "--connect", &endpoint, "--out", &ro];
     r_args.extend(common);
     let mut c = spawn(&c_args);
     let mut r = spawn(&r_args);
-    // Mid-run: the centre's trace has started and the link is up.
-    std::thread::sleep(Duration::from_secs(6));
+    // Mid-run: the centre's trace has started (the link is up, the loop about to start), and
+    // 8 s of run time later the first updates have crossed it (at 0, 4.8, 6.3 and 7.7 s).
+    crate::system::wait_for_trace(&dir.join("c"));
+    std::thread::sleep(Duration::from_secs(2));
     let (victim_child, survivor, survivor_out) = match victim {
         "centre" => (&mut c, r, dir.join("r")),
         _ => (&mut r, c, dir.join("c")),

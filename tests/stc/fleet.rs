@@ -20,7 +20,7 @@ fn json(o: &Output) -> Value {
 }
 
 /// A preset cut to a short horizon (and with `extra` appended), as a scenario file.
-fn scenario(dir: &Path, preset: &str, horizon_s: f64, extra: &str) -> PathBuf {
+pub(crate) fn scenario(dir: &Path, preset: &str, horizon_s: f64, extra: &str) -> PathBuf {
     let o = stc().args(["presets", "--show", preset]).output().unwrap();
     let mut text = String::from_utf8(o.stdout).unwrap();
     let line = text

@@ -237,7 +237,7 @@ fn wait_for_services(needle: &str, count: usize) -> Vec<(u32, String)> {
 /// Waits (at most 20 s) until the run in `out` has its trace: the monitor is built, so the run
 /// starts as soon as every service is ready. On a loaded machine the services' processes
 /// exist well before that, and a test that acts on the running loop must not act earlier.
-fn wait_for_trace(out: &Path) {
+pub(crate) fn wait_for_trace(out: &Path) {
     let deadline = Instant::now() + Duration::from_secs(20);
     while !out.join("trace.mcap").exists() && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(10));
@@ -431,25 +431,26 @@ fn a_wall_clock_run_at_speed_20_reports_its_lateness() {
 
 #[test]
 fn a_periodic_wall_clock_run_keeps_its_grid_and_makes_every_update() {
-    // 80 s at 10 ms in 10 s, with the default timer: however late the robot samples, update k
+    // 40 s at 10 ms in 5 s, with the default timer: however late the robot samples, update k
     // is scheduled at k × 10 ms (never 10 ms after the late sample), and waiting for it never
     // makes an update more or fewer. Under SCHED_FIFO (where permitted): on a loaded machine
     // a normal process's last sample can come after the horizon (one update fewer).
     let dir = tempfile::tempdir().unwrap();
     let out: PathBuf = dir.path().join("wall");
+    let scenario = crate::fleet::scenario(dir.path(), "paper-track", 40.0, "");
     let run = wall_run(
         &out,
         "8",
         &[
-            "--preset",
-            "paper-track",
+            "--scenario",
+            &scenario.to_string_lossy(),
             "--trigger",
             "periodic:0.01",
             "--realtime",
         ],
     );
-    assert_eq!(run["updates"].as_u64().unwrap(), 8_000, "{}", run["lateness"]);
-    assert_eq!(run["lateness"]["updates"].as_u64().unwrap(), 7_999);
+    assert_eq!(run["updates"].as_u64().unwrap(), 4_000, "{}", run["lateness"]);
+    assert_eq!(run["lateness"]["updates"].as_u64().unwrap(), 3_999);
     let times = run["update_times_ns"].as_array().unwrap();
     for (k, t) in times.iter().enumerate() {
         let t = t.as_i64().unwrap();
@@ -584,10 +585,13 @@ fn figures_come_out_of_a_recorded_trace() {
 #[test]
 fn a_silent_remote_centre_makes_the_plant_stop_the_robot() {
     let dir = tempfile::tempdir().unwrap();
-    let mut text = String::from_utf8(output(&["presets", "--show", "paper-reach"]).stdout).unwrap();
-    text.push_str("\n[plant]\nsafety_timeout_s = 0.3\n");
-    let scenario = dir.path().join("safety.toml");
-    std::fs::write(&scenario, text).unwrap();
+    // Half the horizon (40 s, 5 s at 8×): the updates after the freeze come in its first 30 s.
+    let scenario = crate::fleet::scenario(
+        dir.path(),
+        "paper-reach",
+        40.0,
+        "\n[plant]\nsafety_timeout_s = 0.3\n",
+    );
     let out = dir.path().join("run");
     let out_s = out.to_string_lossy().to_string();
     // paper-reach samples at 0, 7.24, 17.28 and 27.14 s: at 8× that is 0, 0.91, 2.16, 3.39 s.
