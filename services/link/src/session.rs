@@ -403,6 +403,21 @@ impl PeerWatch {
     pub fn recv_timeout(&self, timeout: Duration) -> Option<PeerEvent> {
         self.rx.recv_timeout(timeout).ok()
     }
+
+    /// Waits until the watched token is alive, at most `timeout`: false if it was not seen
+    /// alive by then. A watch declared after the peer went sees neither its token nor its
+    /// going, so a peer that must be there is checked with this once.
+    pub fn wait_alive(&self, timeout: Duration) -> bool {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.recv_timeout(left) {
+                Some(PeerEvent::Alive(_)) => return true,
+                Some(PeerEvent::Gone(_)) => continue,
+                None => return false,
+            }
+        }
+    }
 }
 
 /// An open link.
@@ -598,16 +613,7 @@ impl ZenohLink {
 
     /// Waits until a liveliness token matching `key` is alive, at most `timeout`.
     pub fn wait_alive(&self, key: &str, timeout: Duration) -> Result<bool, LinkError> {
-        let watch = self.watch_peer(key)?;
-        let deadline = Instant::now() + timeout;
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match watch.recv_timeout(left) {
-                Some(PeerEvent::Alive(_)) => return Ok(true),
-                Some(PeerEvent::Gone(_)) => continue,
-                None => return Ok(false),
-            }
-        }
+        Ok(self.watch_peer(key)?.wait_alive(timeout))
     }
 
     /// The centre's side of the handshake: answers every hello on `stc/<run>/hello` from a

@@ -31,7 +31,7 @@ use std::rc::Rc;
 use std::sync::{mpsc, Arc};
 use std::time::Duration;
 
-use anyhow::{anyhow, Context as _, Result};
+use anyhow::{anyhow, bail, Context as _, Result};
 use ipc_types::iceoryx2::port::listener::Listener;
 use ipc_types::iceoryx2::prelude::*;
 use ipc_types::{Command, LinkDelay, RunControl, ServiceId, Status, Svc, TopicId};
@@ -446,6 +446,15 @@ impl BridgeTask {
                 (alive, peers, "the centre", None)
             }
         };
+        // The peer answered the handshake moments ago; had it gone since, before its token
+        // was watched, its going would never be seen and this host would wait for the run
+        // forever (seen: a centre that refused another robot host's claim and ended).
+        if !peers.iter().all(|w| w.wait_alive(timeout)) {
+            bail!(
+                "{peer_name} is not on the link (no liveliness within {:.0} s of the handshake)",
+                timeout.as_secs_f64()
+            );
+        }
         let measured = (host == Host::Centre
             && ctx.clock() == ClockMode::Wall
             && ctx.args.compensate_delay == Some(DelayBound::Measured))

@@ -339,3 +339,31 @@ fn a_peer_that_closes_its_session_is_seen_gone() {
         Some(PeerEvent::Gone(keys.alive_robot(0)))
     );
 }
+
+#[test]
+fn a_watch_declared_after_the_peer_went_sees_nothing_and_wait_alive_says_so() {
+    // Why the bridge checks each watched peer alive once after the handshake: a watch
+    // declared after the token went sees neither the token nor its going.
+    let (centre, robot) = pair(None);
+    let keys = Keys::new("liveliness-late").unwrap();
+    let token = robot.declare_alive(&keys.alive_robot(0)).unwrap();
+    let early = centre.watch_peer(&keys.alive_robot(0)).unwrap();
+    assert!(
+        early.wait_alive(Duration::from_secs(5)),
+        "a live token is seen alive"
+    );
+    drop(token);
+    assert_eq!(
+        early.recv_timeout(Duration::from_secs(5)),
+        Some(PeerEvent::Gone(keys.alive_robot(0)))
+    );
+    let late = centre.watch_peer(&keys.alive_robot(0)).unwrap();
+    let start = Instant::now();
+    assert!(!late.wait_alive(Duration::from_millis(500)));
+    assert!(start.elapsed() >= Duration::from_millis(500));
+    assert_eq!(
+        late.try_recv(),
+        None,
+        "nothing is ever seen of a peer already gone"
+    );
+}
