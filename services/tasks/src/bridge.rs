@@ -31,7 +31,7 @@ use std::rc::Rc;
 use std::sync::{mpsc, Arc};
 use std::time::Duration;
 
-use anyhow::{anyhow, bail, Context as _, Result};
+use anyhow::{anyhow, bail, ensure, Context as _, Result};
 use ipc_types::iceoryx2::port::listener::Listener;
 use ipc_types::iceoryx2::prelude::*;
 use ipc_types::{Command, LinkDelay, RunControl, ServiceId, Status, Svc, TopicId};
@@ -238,7 +238,7 @@ pub struct BridgeTask {
     receipts_in: Vec<Stream>,
     peers: Vec<PeerWatch>,
     peer_name: &'static str,
-    _alive: ipc_types_token::Token,
+    _alive: Vec<ipc_types_token::Token>,
     clocks: Vec<ClockExchange>,
     listener: Rc<Listener<Svc>>,
     _waker: std::thread::JoinHandle<()>,
@@ -397,7 +397,7 @@ impl BridgeTask {
                         .collect(),
                     incarnation: new_incarnation(),
                 };
-                let alive = link.declare_alive(&keys.alive_centre())?;
+                let alive = vec![link.declare_alive(&keys.alive_centre())?];
                 let server = link.serve_handshake(&keys, CentreHandshake::new(run))?;
                 eprintln!(
                     "stc run --role centre: waiting for the robot host(s) of robots {robots:?} on {} (at most {:.0} s)",
@@ -435,11 +435,12 @@ impl BridgeTask {
                     NO_ROBOT,
                     &[Kind::RunControl],
                 )?);
-                let mut alive = None;
-                for &r in &robots {
-                    alive = Some(link.declare_alive(&keys.alive_robot(r))?);
-                }
-                let alive = alive.context("a robot host without robots")?;
+                // One token per robot served, each kept for the run (the centre watches each).
+                let alive = robots
+                    .iter()
+                    .map(|&r| link.declare_alive(&keys.alive_robot(r)))
+                    .collect::<Result<Vec<_>, _>>()?;
+                ensure!(!alive.is_empty(), "a robot host without robots");
                 let hs = RobotHandshake::new(scenario_hash(&toml), clock, robots.clone(), new_incarnation());
                 link.join(&keys, hs, timeout).map_err(handshake_error)?;
                 let peers = vec![link.watch_peer(&keys.alive_centre())?];
