@@ -471,6 +471,15 @@ pub enum Refusal {
         /// Its update index.
         index: u64,
     },
+    /// A message this receiver takes only in some runs (a measured delay bound for a scheduler
+    /// that compensates none).
+    #[error("{message} refused: {why}")]
+    NotInThisRun {
+        /// Which message.
+        message: &'static str,
+        /// Why this run has no use for it.
+        why: &'static str,
+    },
     /// A restarted controller's first wake-up must say the supervisor state to resume from.
     #[error("wake-up {0} carries no supervisor state for a restarted controller to resume from")]
     UnknownContext(u64),

@@ -153,12 +153,11 @@ impl SchedulerLogic {
     /// compensates no measured delay): the bound of the next updates.
     pub fn on_link_delay(&mut self, d: &LinkDelay) -> Result<(), Refusal> {
         use ipc_types::Contract;
-        let r = d.check().and_then(|()| match self.compensation {
+        let r = d.check().and(match self.compensation {
             Some(Compensation::Measured(_)) => Ok(()),
-            _ => Err(Refusal::BadField {
+            _ => Err(Refusal::NotInThisRun {
                 message: LinkDelay::NAME,
-                field: "bound_ns",
-                value: d.bound_ns.into(),
+                why: "this scheduler compensates no measured delay (--compensate-delay measured)",
             }),
         });
         self.count(r)?;
@@ -1059,14 +1058,26 @@ mod tests {
             .unwrap();
         assert_eq!(wake.sample_time_ns, cmd.t_next_ns + 2_000_000);
         // A malformed bound is refused and changes nothing.
-        assert!(sch.on_link_delay(&bound(-1)).is_err());
+        assert!(matches!(
+            sch.on_link_delay(&bound(-1)),
+            Err(Refusal::BadField {
+                field: "bound_ns",
+                ..
+            })
+        ));
         assert_eq!(sch.rejected(), 1);
-        // A scheduler that compensates no measured delay refuses one.
+        // A scheduler that compensates no measured delay refuses one, saying so.
         let mut fixed = SchedulerLogic::new(s.clone())
             .on_the_wall_clock()
             .compensating_delay(DelayBound::Fixed(1));
-        assert!(fixed.on_link_delay(&bound(1)).is_err());
+        assert!(matches!(
+            fixed.on_link_delay(&bound(1)),
+            Err(Refusal::NotInThisRun { .. })
+        ));
         let mut none = SchedulerLogic::new(s.clone());
-        assert!(none.on_link_delay(&bound(1)).is_err());
+        assert!(matches!(
+            none.on_link_delay(&bound(1)),
+            Err(Refusal::NotInThisRun { .. })
+        ));
     }
 }
