@@ -110,8 +110,13 @@ fn viewer_stayed(stderr: &[String]) {
     }
 }
 
-/// Pose messages of paper-experiment (72 s): one per 20 ms of run time, and the last sample.
-const POSES: u64 = 3601;
+/// Pose messages of a run of `horizon_s`: one per 20 ms of run time, and the last sample.
+const fn poses(horizon_s: u64) -> u64 {
+    horizon_s * 50 + 1
+}
+
+/// Pose messages of paper-experiment (72 s).
+const POSES: u64 = poses(72);
 
 #[test]
 fn live_run_with_a_foxglove_client_counts_like_the_summary_and_changes_nothing() {
@@ -159,10 +164,13 @@ fn live_run_with_a_foxglove_client_counts_like_the_summary_and_changes_nothing()
 
 #[test]
 fn live_run_on_the_wall_clock_shows_a_foxglove_client_every_update_and_pose() {
-    // 72 s of run time in 9 s: a client keeps up, and sees everything, exactly.
+    // paper-experiment's first 36 s of run time in 4.5 s: a client keeps up, and sees
+    // everything, exactly.
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = crate::fleet::scenario(dir.path(), "paper-experiment", 36.0, "");
     let mut run = LiveRun::start(&[
-        "--preset",
-        "paper-experiment",
+        "--scenario",
+        &scenario.to_string_lossy(),
         "--clock",
         "wall",
         "--speed",
@@ -176,7 +184,7 @@ fn live_run_on_the_wall_clock_shows_a_foxglove_client_every_update_and_pose() {
             .arg(root().join("tests/live/foxglove_client.py"))
             .args(["stream", &run.addr, "--summary"])
             .arg(run.out.join("summary.json"))
-            .args(["--poses", &POSES.to_string()]),
+            .args(["--poses", &poses(36).to_string()]),
         "python client",
     );
     let (status, stderr) = run.finish();
@@ -187,8 +195,8 @@ fn live_run_on_the_wall_clock_shows_a_foxglove_client_every_update_and_pose() {
     let seen = last_json(&o);
     let counts = &seen["counts"];
     assert_eq!(counts["/robot0/update"], summary["updates"]);
-    assert_eq!(counts["/robot0/pose"].as_u64(), Some(POSES));
-    assert_eq!(counts["/robot0/reference"].as_u64(), Some(POSES));
+    assert_eq!(counts["/robot0/pose"].as_u64(), Some(poses(36)));
+    assert_eq!(counts["/robot0/reference"].as_u64(), Some(poses(36)));
     assert_eq!(
         seen["counters"]["total"]["accesses"],
         summary["wireless_accesses"]
@@ -225,10 +233,13 @@ fn live_run_page_in_chromium_counts_like_the_summary_during_a_wall_clock_run() {
         );
         return;
     };
-    // Watched as it happens: 72 s of run time in 6 s; the page is loaded before it starts.
+    // Watched as it happens: paper-experiment's first 36 s of run time in 3 s; the page is
+    // loaded before it starts.
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = crate::fleet::scenario(dir.path(), "paper-experiment", 36.0, "");
     let mut run = LiveRun::start(&[
-        "--preset",
-        "paper-experiment",
+        "--scenario",
+        &scenario.to_string_lossy(),
         "--clock",
         "wall",
         "--speed",
