@@ -120,8 +120,7 @@ def check_pose(msg, topic):
 async def stream(args):
     url = f"ws://{args.addr}/"
     want = set(EXPECTED) | {f"/robot{i}/{name}" for i in range(args.robots) for name in PER_ROBOT}
-    # Unbounded receive queue: see garbage() (the checks after the loop read nothing more).
-    async with websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None, max_queue=None) as ws:
+    async with websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None) as ws:
         check(ws.subprotocol == SUBPROTOCOL, f"negotiated {ws.subprotocol!r}")
         server_info, channels = await handshake(ws, want)
         for topic, ch in channels.items():
