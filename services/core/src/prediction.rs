@@ -16,7 +16,9 @@ use crate::realism::{Limits, ServoModel};
 use crate::scenario::RunSpec;
 use crate::supervisor::{ControllerConfig, PhaseContext};
 use crate::time::{to_seconds, Nanos};
-use crate::trigger::{predict_along, predict_next, Prediction, ServoTrajectory, TriggerSettings};
+use crate::trigger::{
+    fixed_period_next, predict_along, predict_next, Prediction, ServoTrajectory, TriggerSettings,
+};
 use serde::{Deserialize, Serialize};
 
 /// Model names accepted in `prediction.model`.
@@ -158,6 +160,10 @@ impl Predictor {
         state: Pose,
         u: Velocity,
     ) -> Prediction {
+        // A rule with a fixed period needs no motion (the servo's, from its velocity at `t`).
+        if let Some(p) = fixed_period_next(settings, t) {
+            return p;
+        }
         match self.model {
             MotionModel::Unicycle => predict_next(settings, cfg, plan, ctx, t, state, u),
             MotionModel::P3dx(m) => {

@@ -828,15 +828,18 @@ pub fn predict_next(
     measured: Pose,
     u: Velocity,
 ) -> Prediction {
-    predict_along(
-        settings,
-        cfg,
-        plan,
-        ctx,
-        t_k,
-        u,
-        &mut ArcTrajectory::new(t_k, measured, u),
-    )
+    // A rule with a fixed period needs no motion: no arc (a sin_cos) is set up for it.
+    fixed_period_next(settings, t_k).unwrap_or_else(|| {
+        predict_along(
+            settings,
+            cfg,
+            plan,
+            ctx,
+            t_k,
+            u,
+            &mut ArcTrajectory::new(t_k, measured, u),
+        )
+    })
 }
 
 /// [`predict_next`] along any predicted motion of the robot from the update at `t_k` under
@@ -851,21 +854,38 @@ pub fn predict_along<T: Trajectory>(
     u: Velocity,
     motion: &mut T,
 ) -> Prediction {
-    let raw = match settings.rule {
-        Rule::Continuous => Prediction {
-            next: t_k + settings.plant_step,
-            reason: TriggerReason::Period,
-        },
-        Rule::Periodic { period } => Prediction {
-            next: t_k + period,
-            reason: TriggerReason::Period,
-        },
-        rule => match Condition::of(rule) {
-            Some(condition) => self_triggered(settings, cfg, plan, ctx, t_k, u, condition, motion, true),
-            None => unreachable!("every rule but the periodic ones has a condition"),
-        },
-    };
+    if let Some(p) = fixed_period_next(settings, t_k) {
+        return p;
+    }
+    let condition = Condition::of(settings.rule).expect("every rule but the periodic ones has a condition");
+    let raw = self_triggered(settings, cfg, plan, ctx, t_k, u, condition, motion, true);
     apply_guards(settings, t_k, raw)
+}
+
+/// The next update after the update at `t_k` under a rule with a fixed period (periodic,
+/// continuous), with the guards and the horizon; `None` for a self-triggered rule. It needs no
+/// predicted motion, so the callers that build one ask this first.
+pub(crate) fn fixed_period_next(settings: &TriggerSettings, t_k: Nanos) -> Option<Prediction> {
+    let period = fixed_period(settings)?;
+    let raw = Prediction {
+        next: t_k + period,
+        reason: TriggerReason::Period,
+    };
+    Some(apply_guards(settings, t_k, raw))
+}
+
+/// The period of a rule with a fixed one (continuous: the plant's step); `None` for a
+/// self-triggered rule.
+fn fixed_period(settings: &TriggerSettings) -> Option<Nanos> {
+    match settings.rule {
+        Rule::Periodic { period } => Some(period),
+        Rule::Continuous => Some(settings.plant_step),
+        Rule::Lyapunov { .. }
+        | Rule::MeasurementError { .. }
+        | Rule::Decay { .. }
+        | Rule::Iss { .. }
+        | Rule::Level { .. } => None,
+    }
 }
 
 /// On the wall clock, the next instant of a rule with a fixed period (periodic, continuous)
@@ -878,15 +898,7 @@ pub fn predict_along<T: Trajectory>(
 /// In lockstep every sample is on its grid point (`t_k = epoch + k·period`), and this equals
 /// [`predict_next`].
 pub fn next_on_grid(settings: &TriggerSettings, epoch: Nanos, k: u64, t_k: Nanos) -> Option<Prediction> {
-    let period = match settings.rule {
-        Rule::Periodic { period } => period,
-        Rule::Continuous => settings.plant_step,
-        Rule::Lyapunov { .. }
-        | Rule::MeasurementError { .. }
-        | Rule::Decay { .. }
-        | Rule::Iss { .. }
-        | Rule::Level { .. } => return None,
-    };
+    let period = fixed_period(settings)?;
     let steps = Nanos::try_from(k).ok()?.checked_add(1)?;
     let on_grid = period.checked_mul(steps).and_then(|d| epoch.checked_add(d))?;
     let raw = Prediction {
