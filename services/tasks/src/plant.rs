@@ -136,6 +136,16 @@ pub struct PlantLogic {
     awaiting_since: Option<Nanos>,
     safety_stops: u64,
     scratch: Vec<PoseSample>,
+    /// Buffers of published steps, handed back by [`recycle`](Self::recycle): a step then
+    /// allocates nothing (in lockstep, one deadline and one command per update).
+    spare: Spare,
+}
+
+/// The buffers of published steps, for the next ones.
+#[derive(Debug, Clone, Default)]
+struct Spare {
+    outputs: Vec<PlantOutput>,
+    samples: Vec<Vec<PoseSampleWire>>,
 }
 
 impl PlantLogic {
@@ -189,6 +199,7 @@ impl PlantLogic {
             awaiting_since: None,
             safety_stops: 0,
             scratch: Vec::new(),
+            spare: Spare::default(),
         }
     }
 
@@ -214,7 +225,7 @@ impl PlantLogic {
     /// The run starts: the first measurement at run time 0 (and, over an emulated channel,
     /// whatever the robot does until a command is awaited). Empty if already started.
     pub fn start(&mut self) -> PlantStep {
-        let mut step = PlantStep::default();
+        let mut step = self.new_step();
         if !self.started {
             self.started = true;
             match self.link {
@@ -247,7 +258,7 @@ impl PlantLogic {
     /// The deadline has come (or passed, on the wall clock): the holds that end by `now` are
     /// done, and what follows them happens (a measurement, the end of the run).
     pub fn on_deadline(&mut self, now: Nanos) -> PlantStep {
-        let mut step = PlantStep::default();
+        let mut step = self.new_step();
         self.advance(now, &mut step);
         step
     }
@@ -265,7 +276,7 @@ impl PlantLogic {
     pub fn on_command(&mut self, cmd: &Command, now: Nanos) -> Result<PlantStep, Refusal> {
         use ipc_types::Contract;
         cmd.check()?;
-        let mut step = PlantStep::default();
+        let mut step = self.new_step();
         let horizon = self.horizon;
         match &mut self.link {
             Link::Direct { expected, awaiting } => {
@@ -432,6 +443,32 @@ impl PlantLogic {
         Ok(step)
     }
 
+    /// An empty step, in the buffers of a published one if it was handed back.
+    fn new_step(&mut self) -> PlantStep {
+        PlantStep {
+            outputs: std::mem::take(&mut self.spare.outputs),
+            done: false,
+        }
+    }
+
+    /// Takes back the buffers of a step that has been published, for the next steps.
+    pub fn recycle(&mut self, mut step: PlantStep) {
+        // An empty step (no input for the plant) has no buffer to give.
+        if step.outputs.capacity() <= self.spare.outputs.capacity() {
+            return;
+        }
+        for o in &mut step.outputs {
+            // A step holds at most a few intervals: keep as many buffers.
+            if let PlantOutput::GroundTruth(_, samples) = o {
+                if self.spare.samples.len() < 4 {
+                    self.spare.samples.push(std::mem::take(samples));
+                }
+            }
+        }
+        step.outputs.clear();
+        self.spare.outputs = step.outputs;
+    }
+
     /// Replaces what the robot does from now on.
     fn schedule(&mut self, holds: &[(Velocity, Nanos)], then: Then) {
         self.holds.clear();
@@ -495,6 +532,9 @@ impl PlantLogic {
         }
         self.scratch.clear();
         self.plant.hold(u, until, self.grid, &mut self.scratch);
+        let mut samples = self.spare.samples.pop().unwrap_or_default();
+        samples.clear();
+        samples.extend(self.scratch.iter().map(PoseSampleWire::from));
         let updates_before = match &self.link {
             Link::Direct { .. } | Link::Shared { .. } => self.heard,
             Link::Emulated { robot, .. } => robot.updates_heard(),
@@ -508,7 +548,7 @@ impl PlantLogic {
                 interval_end_ns: until,
                 is_final: (until >= self.horizon) as u8,
             },
-            self.scratch.iter().map(PoseSampleWire::from).collect(),
+            samples,
         ));
         self.next_interval += 1;
     }
@@ -597,17 +637,18 @@ impl PlantTask {
         Self { robot, logic }
     }
 
-    fn publish(&self, step: PlantStep, out: &mut Outbox<'_>) -> anyhow::Result<()> {
-        for o in step.outputs {
+    fn publish(&mut self, step: PlantStep, out: &mut Outbox<'_>) -> anyhow::Result<()> {
+        for o in &step.outputs {
             match o {
                 PlantOutput::Measurement(m) => {
-                    out.publish(self.robot, m)?;
+                    out.publish(self.robot, *m)?;
                 }
                 PlantOutput::GroundTruth(h, samples) => {
-                    out.publish_slice(self.robot, h, &samples)?;
+                    out.publish_slice(self.robot, *h, samples)?;
                 }
             }
         }
+        self.logic.recycle(step);
         Ok(())
     }
 }
