@@ -27,8 +27,6 @@ pub enum TraceCompression {
     /// zstd, the default: the best ratio, and what Foxglove and the Python reader expect.
     #[default]
     Zstd,
-    /// lz4: faster, larger.
-    Lz4,
     /// No compression.
     None,
 }
@@ -125,7 +123,6 @@ impl TraceWriter {
         })?;
         let compression = match options.compression {
             TraceCompression::Zstd => Some(Compression::Zstd),
-            TraceCompression::Lz4 => Some(Compression::Lz4),
             TraceCompression::None => None,
         };
         let writer = WriteOptions::new()

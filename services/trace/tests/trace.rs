@@ -179,10 +179,10 @@ fn random_f64_bit_patterns_round_trip() {
 }
 
 #[test]
-fn other_compressions_round_trip() {
+fn uncompressed_chunks_round_trip() {
     let dir = tempfile::tempdir().unwrap();
     let records = every_topic();
-    for compression in [TraceCompression::Lz4, TraceCompression::None] {
+    for compression in [TraceCompression::None] {
         let path = dir.path().join(format!("{compression:?}.mcap"));
         write_records(
             &path,
