@@ -64,8 +64,8 @@ fn robots(min: usize) -> impl Strategy<Value = Vec<u32>> {
     proptest::collection::btree_set(any::<u32>(), min..40).prop_map(|s| s.into_iter().collect())
 }
 
-fn message() -> impl Strategy<Value = Message> {
-    let measurement = (
+fn measurement() -> impl Strategy<Value = Message> {
+    (
         header(),
         any::<i64>(),
         [finite_f64(), finite_f64(), finite_f64()],
@@ -87,8 +87,11 @@ fn message() -> impl Strategy<Value = Message> {
                     link,
                 })
             },
-        );
-    let command = (
+        )
+}
+
+fn command() -> impl Strategy<Value = Message> {
+    (
         header(),
         any::<u64>(),
         [finite_f64(), finite_f64()],
@@ -108,7 +111,10 @@ fn message() -> impl Strategy<Value = Message> {
                     link,
                 })
             },
-        );
+        )
+}
+
+fn message() -> impl Strategy<Value = Message> {
     let sample = (any::<i64>(), finite_f64(), finite_f64(), finite_f64())
         .prop_map(|(t_ns, x, y, theta)| PoseSampleWire { t_ns, x, y, theta });
     let ground_truth = (
@@ -227,8 +233,8 @@ fn message() -> impl Strategy<Value = Message> {
         })
     });
     prop_oneof![
-        measurement,
-        command,
+        measurement(),
+        command(),
         ground_truth,
         run_control,
         status,
@@ -364,7 +370,9 @@ proptest! {
     fn non_finite_floats_are_refused(
         which in 0..5usize,
         bad in non_finite(),
-        msg in message().prop_filter("a kind with floats", |m| matches!(m, Message::Measurement(_) | Message::Command(_))),
+        // The kinds with float fields, generated directly (filtering `message()` threw away
+        // four cases in five, each with its ground-truth samples: 3.8 s of this binary's 6).
+        msg in prop_oneof![measurement(), command()],
     ) {
         let bytes = encode_to_vec(&Envelope::default(), &msg).unwrap();
         // Payload offsets of the float fields.
