@@ -182,24 +182,18 @@ fn random_f64_bit_patterns_round_trip() {
 fn uncompressed_chunks_round_trip() {
     let dir = tempfile::tempdir().unwrap();
     let records = every_topic();
-    for compression in [TraceCompression::None] {
-        let path = dir.path().join(format!("{compression:?}.mcap"));
-        write_records(
-            &path,
-            &records,
-            TraceWriterOptions {
-                compression,
-                ..TraceWriterOptions::default()
-            },
-        );
-        let trace = read_trace(&path).unwrap();
-        assert!(!trace.truncated);
-        assert_eq!(
-            payloads_of_trace(&trace),
-            payloads_of_records(&records),
-            "{compression:?}"
-        );
-    }
+    let path = dir.path().join("uncompressed.mcap");
+    write_records(
+        &path,
+        &records,
+        TraceWriterOptions {
+            compression: TraceCompression::None,
+            ..TraceWriterOptions::default()
+        },
+    );
+    let trace = read_trace(&path).unwrap();
+    assert!(!trace.truncated);
+    assert_eq!(payloads_of_trace(&trace), payloads_of_records(&records));
 }
 
 #[test]
