@@ -1,13 +1,10 @@
 //! `stc simulate` and `stc presets` through the binary a user runs.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 fn stc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_stc"))
-        .args(args)
-        .output()
-        .expect("stc runs")
+    crate::stc().args(args).output().expect("stc runs")
 }
 
 fn stderr(o: &Output) -> String {

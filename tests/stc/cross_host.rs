@@ -6,14 +6,11 @@
 //! kind of bad input, each host lost, the link's figures, the delay compensation, the Python
 //! robot) and the helpers that start the two launchers.
 
+use crate::stc;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
-
-fn stc() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_stc"))
-}
 
 /// A port free on 127.0.0.1 just now.
 fn free_port() -> u16 {

@@ -2,13 +2,10 @@
 //! robot, the remote centre's services serving every robot, the medium resolving every
 //! transmission in global time order — against `stc simulate --robots N`, bit for bit.
 
+use crate::stc;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn stc() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_stc"))
-}
+use std::process::Output;
 
 fn json(o: &Output) -> Value {
     assert!(

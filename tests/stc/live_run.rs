@@ -3,8 +3,9 @@
 //! Debian's headless Chromium. The run's summary must not change for being watched.
 
 use crate::live_viewer::{
-    accesses, chromium, experiment, last_json, node_modules, python, root, run_checked, stc, updates,
+    accesses, chromium, experiment, last_json, node_modules, python, root, run_checked, updates,
 };
+use crate::stc;
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::net::TcpListener;

@@ -6,6 +6,7 @@
 //! browser test skips, saying so, only where chromium is not installed; the Python tests fail
 //! without their venv.
 
+use crate::stc;
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::net::TcpListener;
@@ -16,10 +17,6 @@ use std::time::{Duration, Instant};
 
 pub(crate) fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-pub(crate) fn stc() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_stc"))
 }
 
 /// The Python of the test venv (STC_TEST_VENV, else target/test-venv).

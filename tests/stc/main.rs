@@ -13,6 +13,11 @@ mod live_run;
 mod live_viewer;
 mod system;
 
+/// The `stc` binary under test.
+pub(crate) fn stc() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_stc"))
+}
+
 /// Two tests per core unless `RUST_TEST_THREADS` (or `--test-threads`, which wins over it)
 /// says otherwise: libtest reads the variable once `main` runs, so it is set before. With one
 /// test per core the two cores were busy half the time (98 s on 2 cores; two per core 76-80 s,

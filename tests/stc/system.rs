@@ -4,14 +4,11 @@
 //! Why this file is long: the whole-system tests share the run/simulate/report harness at the
 //! top of the file; each test is short.
 
+use crate::stc;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Output, Stdio};
 use std::time::{Duration, Instant};
-
-fn stc() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_stc"))
-}
 
 fn output(args: &[&str]) -> Output {
     stc().args(args).output().expect("stc runs")
