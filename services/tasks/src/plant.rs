@@ -637,16 +637,14 @@ impl PlantTask {
         Self { robot, logic }
     }
 
+    /// The measurements first: the control loop waits for them, while the ground truth goes
+    /// to the monitor, which orders what it records by time whatever the topics' interleaving.
     fn publish(&mut self, step: PlantStep, out: &mut Outbox<'_>) -> anyhow::Result<()> {
-        for o in &step.outputs {
-            match o {
-                PlantOutput::Measurement(m) => {
-                    out.publish(self.robot, *m)?;
-                }
-                PlantOutput::GroundTruth(h, samples) => {
-                    out.publish_slice(self.robot, *h, samples)?;
-                }
-            }
+        for m in step.measurements() {
+            out.publish(self.robot, *m)?;
+        }
+        for (h, samples) in step.intervals() {
+            out.publish_slice(self.robot, *h, samples)?;
         }
         self.logic.recycle(step);
         Ok(())

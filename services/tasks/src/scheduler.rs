@@ -643,12 +643,14 @@ impl Task for SchedulerTask {
                     Msg::LinkDelay(d) => r.logic.on_link_delay(d)?,
                     Msg::ControlOutput(o) => {
                         let (prediction, command) = r.logic.on_control(o)?;
-                        out.publish(robot, prediction)?;
+                        // The command first: the robot waits for it; the prediction is for the
+                        // monitor only.
                         out.publish(robot, command)?;
                         // The channel's second copy of a duplicated command: one more access.
                         if let Some(copy) = r.logic.take_duplicate() {
                             out.publish(robot, copy)?;
                         }
+                        out.publish(robot, prediction)?;
                     }
                     _ => {}
                 }
