@@ -438,11 +438,10 @@ pub fn run<T: Task>(
     let status = rt.publisher::<Status>()?;
     let mut control = rt.subscriber::<RunControl>()?;
     let mut reactor = Reactor::with_timer(ctx.args.timer)?;
-    reactor.attach(&control)?;
-    // Every subscription of the declaration, per robot (once for the run's topics), and the
-    // attachments of those that wake the task.
-    let mut subs: Vec<Box<dyn Subscription>> = Vec::new();
-    let mut waking: Vec<AttachmentKey> = Vec::new();
+    let control_key = reactor.attach(&control)?;
+    // Every subscription of the declaration, per robot (once for the run's topics), with the
+    // attachment of each that wakes the task (none: passive).
+    let mut subs: Vec<(Box<dyn Subscription>, Option<AttachmentKey>)> = Vec::new();
     for input in ctx.graph.inputs_of(&ctx.process) {
         let robots: Vec<u32> = match input.topic.scope() {
             ipc_types::Scope::Run => vec![0],
@@ -450,10 +449,12 @@ pub fn run<T: Task>(
         };
         for robot in robots {
             let sub = subscribe(&rt, input.topic, robot)?;
-            if input.wakes {
-                waking.push(reactor.attach(sub.attachable())?);
-            }
-            subs.push(sub);
+            let key = if input.wakes {
+                Some(reactor.attach(sub.attachable())?)
+            } else {
+                None
+            };
+            subs.push((sub, key));
         }
     }
     let mut by_topic: Vec<Vec<(u32, Box<dyn Publication>)>> =
@@ -478,7 +479,7 @@ pub fn run<T: Task>(
     // Blocking back-pressure holds only once a subscriber is connected to its publishers.
     for port in subs
         .iter()
-        .map(|s| s.connectable())
+        .map(|(s, _)| s.connectable())
         .chain([&control as &dyn Connectable])
     {
         if !rt.wait_for_peers(port, 1, CONNECT_TIMEOUT)? {
@@ -548,10 +549,16 @@ pub fn run<T: Task>(
         let idle = wake == crate::Wake::Timeout && wall_deadline.is_none_or(|d| Instant::now() < d);
         if idle {
             // A lost wake-up of iceoryx2 (see `Reactor::consume`) is cleared here.
-            for key in &waking {
-                reactor.consume(*key)?;
+            for key in subs.iter().filter_map(|(_, k)| *k) {
+                reactor.consume(key)?;
             }
         }
+        // What to drain: a task whose wake-ups iceoryx2 can lose (one with a watchdog) all its
+        // subscriptions at every wake-up, so that any wake-up collects a lost one's messages;
+        // any other (the loop's strictly alternating exchanges) the passive ones and those
+        // whose listener fired. An empty receive costs about as much as a message's.
+        let drain_all = idle || task.watchdog().is_some();
+        let drains = |key: Option<AttachmentKey>| key.is_none_or(|k| drain_all || wake.has(k));
         if ctx.clock() == ClockMode::Wall {
             now = wall_now(&clock);
         }
@@ -559,7 +566,9 @@ pub fn run<T: Task>(
             ports: &mut publishers,
         };
         commands.clear();
-        control.drain(|c| commands.push(*c))?;
+        if drains(Some(control_key)) {
+            control.drain(|c| commands.push(*c))?;
+        }
         let mut finish = false;
         rejoins.clear();
         for c in &commands {
@@ -598,7 +607,7 @@ pub fn run<T: Task>(
         let (task_ref, rejected) = (&mut task, &mut life.rejected);
         let clock_mode = ctx.clock();
         let mut failure: Option<anyhow::Error> = None;
-        for sub in subs.iter_mut() {
+        for (sub, _) in subs.iter_mut().filter(|(_, key)| drains(*key)) {
             sub.drain(&mut |robot, msg, check| {
                 if failure.is_some() {
                     return;

@@ -166,7 +166,10 @@ pub trait Task {
     }
 
     /// The longest the task may stay without input: then it is handed [`Input::Idle`] (and
-    /// every subscription is drained, which also clears a lost wake-up of iceoryx2).
+    /// every subscription is drained, which also clears a lost wake-up of iceoryx2). A task
+    /// with a watchdog is one whose wake-ups can be lost (a passive subscriber of several
+    /// publishers): all its subscriptions are drained at every wake-up. Without one, a wake-up
+    /// drains only the passive subscriptions and those that fired.
     fn watchdog(&self) -> Option<std::time::Duration> {
         None
     }
