@@ -1,6 +1,6 @@
 //! # Microbenchmarks of the control core and of one in-process Monte Carlo table
 //!
-//! `cargo bench --bench core [-- FILTER]`. Kept short (a few seconds per group; the whole file
+//! `cargo bench --bench core --features bench [-- FILTER]`. Kept short (a few seconds per group; the whole file
 //! in about a minute on 2 cores) by the warm-up, measurement and sample settings below; see
 //! BENCHMARKS.md for the figures.
 //!
