@@ -17,6 +17,9 @@ pub struct Exit {
     pub code: Option<i32>,
     /// The signal that killed it, if any.
     pub signal: Option<i32>,
+    /// For a process the launcher had to kill: where its threads were then (see
+    /// [`threads_of`]).
+    pub killed_while: Option<String>,
 }
 
 impl Exit {
@@ -25,6 +28,7 @@ impl Exit {
             service: service.to_string(),
             code: status.code(),
             signal: status.signal(),
+            killed_while: None,
         }
     }
 
@@ -35,10 +39,14 @@ impl Exit {
 
     /// "exited with code 3" / "was killed by signal 9 (SIGKILL)".
     pub fn describe(&self) -> String {
-        match (self.code, self.signal) {
+        let how = match (self.code, self.signal) {
             (Some(c), _) => format!("exited with code {c}"),
             (None, Some(s)) => format!("was killed by signal {s} ({})", signal_name(s)),
             _ => "ended".to_string(),
+        };
+        match &self.killed_while {
+            Some(threads) => format!("{how} [its threads then: {threads}]"),
+            None => how,
         }
     }
 }
@@ -130,6 +138,7 @@ impl ProcessGroup {
                     service: service.clone(),
                     code: None,
                     signal: None,
+                    killed_while: None,
                 },
             };
             alive.lock().expect("lock")[index] = false;
@@ -230,10 +239,26 @@ impl ProcessGroup {
             }
         }
         if self.running() > 0 {
+            // What each one was doing, for the error that reports its kill.
+            let stuck: Vec<(String, String)> = {
+                let alive = self.alive.lock().expect("lock");
+                self.pids
+                    .iter()
+                    .zip(alive.iter())
+                    .filter(|(_, alive)| **alive)
+                    .map(|((name, pid), _)| (name.clone(), threads_of(*pid)))
+                    .collect()
+            };
             self.signal_all(libc::SIGKILL);
             while self.running() > 0 {
                 match self.next_exit(Duration::from_secs(2)) {
-                    Some(e) => exits.push(e),
+                    Some(mut e) => {
+                        e.killed_while = stuck
+                            .iter()
+                            .find(|(n, _)| *n == e.service)
+                            .map(|(_, t)| t.clone());
+                        exits.push(e)
+                    }
                     None => break,
                 }
             }
@@ -248,6 +273,30 @@ impl Drop for ProcessGroup {
             self.signal_all(libc::SIGKILL);
         }
     }
+}
+
+/// Each thread of process `pid` as `name state wchan` (from `/proc/<pid>/task/*/`: `R` running,
+/// `S` sleeping, `D` in the kernel, and the kernel function it waits in), `; `-separated.
+pub fn threads_of(pid: u32) -> String {
+    let Ok(dir) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return "gone".to_string();
+    };
+    let read = |path: std::path::PathBuf| std::fs::read_to_string(path).unwrap_or_default();
+    let mut threads: Vec<String> = dir
+        .flatten()
+        .map(|t| {
+            let stat = read(t.path().join("stat"));
+            // `pid (comm) state …`: the state follows the last ')'.
+            let state = stat
+                .rsplit_once(") ")
+                .and_then(|(_, r)| r.split(' ').next())
+                .unwrap_or("?");
+            let wchan = read(t.path().join("wchan"));
+            format!("{} {state} {}", read(t.path().join("comm")).trim(), wchan.trim())
+        })
+        .collect();
+    threads.sort();
+    threads.join("; ")
 }
 
 /// The CPU cores this process may run on (its affinity mask), in increasing order; empty if
@@ -323,5 +372,35 @@ fn block_termination_signals() {
         libc::sigaddset(&mut set, libc::SIGINT);
         libc::sigaddset(&mut set, libc::SIGTERM);
         libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_killed_process_reports_where_its_threads_were() {
+        let mut group = ProcessGroup::new();
+        // A process that ignores SIGTERM (an ignored signal stays ignored across exec) is
+        // killed after the grace, and its exit says what its threads were doing.
+        let mut sleeper = Command::new("sh");
+        sleeper.args(["-c", "trap '' TERM; exec sleep 30"]);
+        group.spawn("sleeper", sleeper).unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+        let exits = group.stop_all(Duration::from_millis(100));
+        assert_eq!(exits.len(), 1);
+        let e = &exits[0];
+        assert_eq!((e.service.as_str(), e.signal), ("sleeper", Some(libc::SIGKILL)));
+        let threads = e.killed_while.as_deref().expect("the killed process's threads");
+        assert!(threads.starts_with("sleep S"), "{threads}");
+        assert!(
+            e.describe().contains("[its threads then: sleep S"),
+            "{}",
+            e.describe()
+        );
+        assert_eq!(threads_of(u32::MAX), "gone");
+        let own = threads_of(std::process::id());
+        assert!(own.split("; ").all(|t| t.split(' ').count() >= 2), "{own}");
     }
 }

@@ -580,7 +580,10 @@ pub fn run<T: Task>(
             // A relay (the link bridge) passes the run control on before acting on it.
             step_control(&mut task, now, c, &mut out, &mut life.rejected, &name)?;
             match c.run_command() {
-                Some(RunCommand::Stop) => break 'run,
+                Some(RunCommand::Stop) => {
+                    tracing::debug!("{name}: Stop received");
+                    break 'run;
+                }
                 Some(RunCommand::Start) if clock.is_none() => {
                     clock = Some(RunClock::start());
                     step(&mut task, 0, Input::Start, &mut out, &mut life.rejected, &name)?;
@@ -691,7 +694,12 @@ pub fn run<T: Task>(
     if lowered {
         let _ = crate::set_thread_nice(0);
     }
+    let stopping = Instant::now();
     task.stop()?;
+    tracing::debug!(
+        "{name}: stopped in {:.1} ms",
+        stopping.elapsed().as_secs_f64() * 1e3
+    );
     #[cfg(feature = "probes")]
     if let Some(p) = &publishers.probe {
         p.write()?;
