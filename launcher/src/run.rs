@@ -271,8 +271,9 @@ const STARTUP_TIMEOUT: Duration = Duration::from_secs(20);
 const OBSERVER_GRACE: Duration = Duration::from_secs(5);
 /// How long services get to exit after Stop before they are killed. Normally they exit in
 /// milliseconds; the monitor finalises the trace then, at nice 19 in sim mode, which on a
-/// loaded machine took longer than 500 ms.
-const STOP_GRACE: Duration = Duration::from_secs(3);
+/// loaded machine took longer than 500 ms, and once (a `--realtime` run beside the system
+/// tests) longer than 3 s. A service killed after it is reported with where its threads were.
+const STOP_GRACE: Duration = Duration::from_secs(10);
 
 /// What [`prepare`] checked and made ready.
 struct Prepared {
