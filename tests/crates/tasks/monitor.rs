@@ -11,7 +11,7 @@ use ipc_types::messages::{
 use ipc_types::Refusal;
 use proptest::prelude::*;
 
-use crate::non_finite;
+use super::non_finite;
 use stc_core::{Nanos, Phase, RunReport, RunSpec, Velocity};
 use stc_tasks::monitor::{MonitorLogic, PublisherCounts};
 

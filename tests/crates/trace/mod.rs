@@ -1,8 +1,8 @@
 //! Writing and reading traces: round trips, refused records, log-time order, and files whose
 //! writer died before finishing.
 //!
-//! Why this file is long: one test binary for the trace crate: the round trips, refusals,
-//! orderings and crash recoveries share the sample records of common/mod.rs.
+//! Why this file is long: the trace crate's round trips, refusals, orderings and crash
+//! recoveries share the sample records of common.rs.
 
 mod common;
 
@@ -845,9 +845,11 @@ fn a_killed_writer_leaves_its_completed_chunks() {
     use std::os::unix::process::ExitStatusExt;
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("killed.mcap");
+    // libtest names a test by its module path without the crate's name.
+    let (_, module) = module_path!().split_once("::").unwrap();
     let mut child = Command::new(std::env::current_exe().unwrap())
         .args([
-            "sigkill_child",
+            &format!("{module}::sigkill_child"),
             "--exact",
             "--ignored",
             "--nocapture",

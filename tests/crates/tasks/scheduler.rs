@@ -7,7 +7,7 @@ use ipc_types::messages::{Command, ControlOutput, Header, Measurement, Predictio
 use ipc_types::Refusal;
 use proptest::prelude::*;
 
-use crate::non_finite;
+use super::non_finite;
 use stc_core::plant::IdealPlant;
 use stc_core::{Nanos, Pose, RunSpec, Supervisor, Velocity};
 use stc_tasks::scheduler::SchedulerLogic;

@@ -7,7 +7,7 @@ use ipc_types::messages::{Command, Header};
 use ipc_types::Refusal;
 use proptest::prelude::*;
 
-use crate::{corruption, non_finite, Corruption};
+use super::{corruption, non_finite, Corruption};
 use stc_core::{Nanos, RunSpec, Scenario};
 use stc_runtime::ClockMode;
 use stc_tasks::plant::{PlantLogic, PlantStep};
@@ -21,7 +21,7 @@ fn spec(i: usize) -> RunSpec {
         0 => stc_core::preset("paper-reach").unwrap(),
         1 => stc_core::preset("paper-track").unwrap(),
         2 => stc_core::preset("paper-experiment").unwrap(),
-        _ => Scenario::from_toml(include_str!("../../../../scenarios/p3dx-experiment.toml")).unwrap(),
+        _ => Scenario::from_toml(include_str!("../../../scenarios/p3dx-experiment.toml")).unwrap(),
     };
     s.horizon_s = HORIZON_S;
     s.compile().unwrap()

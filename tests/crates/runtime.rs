@@ -528,8 +528,16 @@ fn two_namespaces_do_not_see_each_other() {
 const CHILD_ENV: &str = "STC_RUNTIME_TEST_CHILD";
 
 fn spawn_child(test: &str, ns: &Namespace) -> std::process::Child {
+    // libtest names a test by its module path without the crate's name.
+    let (_, module) = module_path!().split_once("::").unwrap();
     Process::new(std::env::current_exe().unwrap())
-        .args(["--exact", test, "--ignored", "--nocapture", "--test-threads=1"])
+        .args([
+            "--exact",
+            &format!("{module}::{test}"),
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
         .env(CHILD_ENV, &ns.run_id)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())

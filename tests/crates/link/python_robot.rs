@@ -24,7 +24,7 @@ const TOLERANCE_M: f64 = 1e-9;
 const TOLERANCE_RAD: f64 = 1e-9;
 
 fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
 /// A Python interpreter with the `zenoh` package: `STC_LINK_PYTHON`, then the venv of

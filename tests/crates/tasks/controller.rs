@@ -7,7 +7,7 @@ use ipc_types::messages::{ControlOutput, Header, Wake};
 use ipc_types::Refusal;
 use proptest::prelude::*;
 
-use crate::{corruption, non_finite, Corruption};
+use super::{corruption, non_finite, Corruption};
 use stc_core::{Nanos, RunSpec};
 use stc_tasks::controller::ControllerLogic;
 

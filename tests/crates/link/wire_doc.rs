@@ -42,7 +42,7 @@ fn hex_dump(bytes: &[u8]) -> String {
 fn the_documented_example_frame_is_the_encoders() {
     let (env, msg) = example();
     let bytes = encode_to_vec(&env, &msg).unwrap();
-    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/WIRE.md")).unwrap();
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/WIRE.md")).unwrap();
     let after = doc
         .split_once(MARKER)
         .expect("the example marker in docs/WIRE.md")

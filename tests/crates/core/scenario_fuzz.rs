@@ -95,7 +95,7 @@ fn seed_tables() -> Vec<Table> {
         .iter()
         .map(|n| preset(n).unwrap().to_toml())
         .collect();
-    texts.push(include_str!("../../../../scenarios/p3dx-experiment.toml").to_string());
+    texts.push(include_str!("../../../scenarios/p3dx-experiment.toml").to_string());
     texts.iter().map(|t| t.parse::<Table>().unwrap()).collect()
 }
 

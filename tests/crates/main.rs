@@ -1,0 +1,14 @@
+//! Every library crate's integration tests, through its public API, in one test binary rather
+//! than one per crate: each binary links the whole dependency tree (Zenoh, iceoryx2, the
+//! Foxglove SDK), and `cargo test` runs the binaries one after another (BENCHMARKS.md, "The
+//! test suite on a fresh clone"). One crate's tests: `cargo test --test crates core::`.
+
+mod core;
+mod experiments;
+mod link;
+mod runtime;
+mod tasks;
+#[path = "../shared/threads.rs"]
+mod threads;
+mod trace;
+mod viewer;
