@@ -241,15 +241,52 @@ pub(crate) fn wait_for_trace(out: &Path) {
     }
 }
 
+/// `child`'s exit status, or `None` if it has not exited within `limit` (it is then killed).
 fn wait_with_deadline(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
+    wait_or_describe(child, limit, None).ok()
+}
+
+/// The exit status of the launcher of the run whose output folder is `out`, within `limit`.
+/// If it hangs: where each thread of the launcher and of every process of the run waits (a
+/// hung run says where it hung), once they have all been killed.
+fn wait_for_launcher(
+    launcher: &mut Child,
+    limit: Duration,
+    out: &str,
+) -> Result<std::process::ExitStatus, String> {
+    wait_or_describe(launcher, limit, Some(out))
+}
+
+fn wait_or_describe(
+    child: &mut Child,
+    limit: Duration,
+    out: Option<&str>,
+) -> Result<std::process::ExitStatus, String> {
     let deadline = Instant::now() + limit;
     loop {
         if let Some(status) = child.try_wait().unwrap() {
-            return Some(status);
+            return Ok(status);
         }
         if Instant::now() > deadline {
+            let Some(out) = out else {
+                let _ = child.kill();
+                return Err(format!("no exit within {limit:?}"));
+            };
+            // The launcher's command line names `out`, as the services' do.
+            let hung = processes_mentioning(out);
+            let described: Vec<String> = hung
+                .iter()
+                .map(|(pid, cmd)| format!("{pid} {cmd}\n    {}", stc::supervise::threads_of(*pid)))
+                .collect();
+            for (pid, _) in &hung {
+                sigkill(*pid);
+            }
             let _ = child.kill();
-            return None;
+            let _ = child.wait();
+            return Err(format!(
+                "the launcher did not exit within {limit:?}; where each thread waited:\n{}",
+                described.join("\n")
+            ));
         }
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -283,7 +320,8 @@ fn a_killed_service_stops_the_run_and_the_next_run_works() {
     unsafe {
         libc::kill(plant as i32, libc::SIGKILL);
     }
-    let status = wait_with_deadline(&mut launcher, Duration::from_secs(10)).expect("launcher exits");
+    let status = wait_for_launcher(&mut launcher, Duration::from_secs(10), &out_s)
+        .unwrap_or_else(|hung| panic!("{hung}"));
     let took = killed_at.elapsed();
     eprintln!("launcher exited {took:?} after SIGKILL of the plant");
     assert!(!status.success());
@@ -328,7 +366,8 @@ fn sigterm_stops_everything_cleanly_and_finalises_the_trace() {
     unsafe {
         libc::kill(launcher.id() as i32, libc::SIGTERM);
     }
-    let status = wait_with_deadline(&mut launcher, Duration::from_secs(10)).expect("launcher exits");
+    let status = wait_for_launcher(&mut launcher, Duration::from_secs(10), &out_s)
+        .unwrap_or_else(|hung| panic!("{hung}"));
     assert!(!status.success());
     assert!(processes_mentioning(&out_s).is_empty());
     // The trace was finished (not truncated): `stc report` reads it.
@@ -675,7 +714,7 @@ fn run_killing(dir: &Path, victim: &str, extra: &[&str]) -> (Output, PathBuf) {
     wait_for_trace(&out);
     std::thread::sleep(Duration::from_millis(600));
     sigkill(pid_of(&services, victim));
-    let o = wait_for_output(launcher, Duration::from_secs(60));
+    let o = wait_for_output(launcher, Duration::from_secs(60), &out_s);
     assert!(
         processes_mentioning(&out_s).is_empty(),
         "left behind: {:?}",
@@ -684,7 +723,8 @@ fn run_killing(dir: &Path, victim: &str, extra: &[&str]) -> (Output, PathBuf) {
     (o, out)
 }
 
-fn wait_for_output(mut child: Child, limit: Duration) -> Output {
+/// The launcher's output once it exits, within `limit` ([`wait_for_launcher`]).
+fn wait_for_output(mut child: Child, limit: Duration, out: &str) -> Output {
     let mut stdout = child.stdout.take().unwrap();
     let mut stderr = child.stderr.take().unwrap();
     let out_thread = std::thread::spawn(move || {
@@ -697,11 +737,18 @@ fn wait_for_output(mut child: Child, limit: Duration) -> Output {
         std::io::Read::read_to_end(&mut stderr, &mut v).unwrap();
         v
     });
-    let status = wait_with_deadline(&mut child, limit).expect("launcher exits in time");
+    let status = wait_for_launcher(&mut child, limit, out);
+    let stderr = err_thread.join().unwrap();
+    let status = status.unwrap_or_else(|hung| {
+        panic!(
+            "{hung}\nthe launcher's stderr:\n{}",
+            String::from_utf8_lossy(&stderr)
+        )
+    });
     Output {
         status,
         stdout: out_thread.join().unwrap(),
-        stderr: err_thread.join().unwrap(),
+        stderr,
     }
 }
 
@@ -810,7 +857,7 @@ fn exceeding_max_restarts_ends_the_run_with_an_error() {
     };
     std::thread::sleep(Duration::from_millis(200));
     sigkill(second);
-    let o = wait_for_output(launcher, Duration::from_secs(30));
+    let o = wait_for_output(launcher, Duration::from_secs(30), &out_s);
     assert_eq!(o.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -856,7 +903,7 @@ fn a_corrupt_message_is_counted_as_rejected_in_the_summary() {
             ..Default::default()
         })
         .unwrap();
-    let o = wait_for_output(launcher, Duration::from_secs(60));
+    let o = wait_for_output(launcher, Duration::from_secs(60), &out_s);
     let run = json(&o);
     assert_eq!(run["rejected"]["controller"], 1, "{run}");
     for other in ["trajectory", "plant", "scheduler", "monitor"] {
