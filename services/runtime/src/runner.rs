@@ -531,7 +531,9 @@ pub fn run<T: Task>(
                 tracing::debug!("{name}: cannot change its priority: {e}");
             }
         }
-        // Wait: for input, the task's deadline on the wall clock, or its watchdog.
+        // Wait: for input, the task's deadline on the wall clock, or its watchdog. (No timeout
+        // for the loop's tasks: a wait with one costs the kernel a timer per message, 2-6 % of
+        // the pinned pipeline's p50.)
         let wall_deadline = match (ctx.clock(), clock, task.deadline()) {
             (ClockMode::Wall, Some(c), Some(d)) => {
                 Some(c.origin() + Duration::from_secs_f64(d.max(0) as f64 * 1e-9 / speed))
@@ -557,8 +559,7 @@ pub fn run<T: Task>(
         // subscriptions at every wake-up, so that any wake-up collects a lost one's messages;
         // any other (the loop's strictly alternating exchanges) the passive ones and those
         // whose listener fired. An empty receive costs about as much as a message's.
-        let drain_all = idle || task.watchdog().is_some();
-        let drains = |key: Option<AttachmentKey>| key.is_none_or(|k| drain_all || wake.has(k));
+        let mut drain_all = idle || task.watchdog().is_some();
         if ctx.clock() == ClockMode::Wall {
             now = wall_now(&clock);
         }
@@ -566,9 +567,19 @@ pub fn run<T: Task>(
             ports: &mut publishers,
         };
         commands.clear();
-        if drains(Some(control_key)) {
+        if drain_all || wake.has(control_key) {
             control.drain(|c| commands.push(*c))?;
         }
+        // A run-control command (the start, a peer that re-joined, the end) breaks the loop's
+        // strict alternation (a restarted peer's histories and re-deliveries): then everything
+        // is looked at and pending notifications cleared, as when idle.
+        if !commands.is_empty() && !drain_all {
+            for key in subs.iter().filter_map(|(_, k)| *k) {
+                reactor.consume(key)?;
+            }
+            drain_all = true;
+        }
+        let drains = |key: Option<AttachmentKey>| key.is_none_or(|k| drain_all || wake.has(k));
         let mut finish = false;
         rejoins.clear();
         for c in &commands {

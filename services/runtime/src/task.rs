@@ -169,7 +169,8 @@ pub trait Task {
     /// every subscription is drained, which also clears a lost wake-up of iceoryx2). A task
     /// with a watchdog is one whose wake-ups can be lost (a passive subscriber of several
     /// publishers): all its subscriptions are drained at every wake-up. Without one, a wake-up
-    /// drains only the passive subscriptions and those that fired.
+    /// drains only the passive subscriptions and those that fired, but everything after a
+    /// run-control command (a restart breaks the loop's alternation).
     fn watchdog(&self) -> Option<std::time::Duration> {
         None
     }
