@@ -890,6 +890,10 @@ fn a_corrupt_message_is_counted_as_rejected_in_the_summary() {
         .nth(1)
         .expect("--run-id")
         .to_string();
+    // Once the loop runs, as the kill tests do: on a loaded machine the services' ports may
+    // not exist 400 ms after their processes, and a wake-up published before the controller
+    // subscribes would reach nobody (likely why a run at load 9 counted no rejection).
+    wait_for_trace(&out);
     std::thread::sleep(Duration::from_millis(400));
     // A wake-up with a NaN pose on the run's wake topic, from a process of our own.
     let ns = ipc_types::topic::Namespace::new(run_id.clone(), 0).unwrap();
