@@ -667,8 +667,29 @@ fn a_silent_remote_centre_makes_the_plant_stop_the_robot() {
     assert!(run["updates"].as_u64().unwrap() >= 3, "{run}");
 }
 
-/// A sim run long enough (72 000 updates) to kill a service in the middle of it.
-const LONG_RUN: [&str; 4] = ["--preset", "paper-experiment", "--trigger", "periodic:0.001"];
+/// A sim run long enough (36 000 updates, ~1 s of loop on an idle 2-core machine) to kill a
+/// service in the middle of it once [`wait_for_progress`] has seen its loop run.
+const LONG_RUN: [&str; 4] = ["--preset", "paper-experiment", "--trigger", "periodic:0.002"];
+
+/// Returns once the run writing into `out` is in its loop: its trace has grown by 256 KiB
+/// since first seen (a few hundred updates). Killing on progress rather than after a fixed
+/// delay lands inside a short run on a fast machine and inside the loop on a loaded one.
+fn wait_for_progress(out: &Path) {
+    wait_for_trace(out);
+    let trace = out.join("trace.mcap");
+    let size = || std::fs::metadata(&trace).map(|m| m.len()).unwrap_or(0);
+    let first = size();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while size() < first + 256 * 1024 {
+        assert!(
+            Instant::now() < deadline,
+            "{}: no progress in 20 s ({} bytes)",
+            trace.display(),
+            size()
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
 
 /// The uninterrupted long run's summary (run once, shared by the restart tests).
 fn uninterrupted() -> &'static Value {
@@ -710,9 +731,7 @@ fn run_killing(dir: &Path, victim: &str, extra: &[&str]) -> (Output, PathBuf) {
     let launcher = spawn_run(&args);
     let services = wait_for_services(&out_s, 5);
     assert_eq!(services.len(), 5, "{services:?}");
-    // The loop is running once the trace has been created and the run started.
-    wait_for_trace(&out);
-    std::thread::sleep(Duration::from_millis(600));
+    wait_for_progress(&out);
     sigkill(pid_of(&services, victim));
     let o = wait_for_output(launcher, Duration::from_secs(60), &out_s);
     assert!(
@@ -838,8 +857,7 @@ fn exceeding_max_restarts_ends_the_run_with_an_error() {
     args.extend(["--out", &out_s, "--restart", "on-failure", "--max-restarts", "1"]);
     let launcher = spawn_run(&args);
     let services = wait_for_services(&out_s, 5);
-    wait_for_trace(&out);
-    std::thread::sleep(Duration::from_millis(600));
+    wait_for_progress(&out);
     let first = pid_of(&services, "controller");
     sigkill(first);
     // Wait for its replacement, then kill that one too.
@@ -890,11 +908,9 @@ fn a_corrupt_message_is_counted_as_rejected_in_the_summary() {
         .nth(1)
         .expect("--run-id")
         .to_string();
-    // Once the loop runs, as the kill tests do: on a loaded machine the services' ports may
-    // not exist 400 ms after their processes, and a wake-up published before the controller
-    // subscribes would reach nobody (likely why a run at load 9 counted no rejection).
-    wait_for_trace(&out);
-    std::thread::sleep(Duration::from_millis(400));
+    // Once the loop runs, as the kill tests do: a wake-up published before the controller
+    // subscribes would reach nobody.
+    wait_for_progress(&out);
     // A wake-up with a NaN pose on the run's wake topic, from a process of our own.
     let ns = ipc_types::topic::Namespace::new(run_id.clone(), 0).unwrap();
     let node = create_node(&format!("stc-test-injector-{run_id}")).unwrap();
