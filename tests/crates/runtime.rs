@@ -690,3 +690,48 @@ fn wait_flag(flag: &AtomicBool) {
         thread::sleep(Duration::from_millis(1));
     }
 }
+
+/// Child of `set_process_nice_reaches_every_thread`: lowers the priority of its whole process,
+/// a thread started before included, and prints each thread's nice value.
+#[test]
+#[ignore = "run as a child process by set_process_nice_reaches_every_thread"]
+fn child_sets_its_process_nice() {
+    if std::env::var(CHILD_ENV).is_err() {
+        return;
+    }
+    let (started_tx, started_rx) = std::sync::mpsc::channel();
+    let (stop_tx, stop_rx) = std::sync::mpsc::channel::<()>();
+    let other = thread::spawn(move || {
+        started_tx.send(()).unwrap();
+        stop_rx.recv().ok();
+    });
+    started_rx.recv().unwrap();
+    stc_runtime::set_process_nice(7).unwrap();
+    let mut nices = Vec::new();
+    for entry in std::fs::read_dir("/proc/self/task").unwrap() {
+        let tid: libc::id_t = entry.unwrap().file_name().to_str().unwrap().parse().unwrap();
+        // getpriority returns the nice value itself (-1 is a valid one; errno tells errors).
+        nices.push(unsafe { libc::getpriority(libc::PRIO_PROCESS, tid) });
+    }
+    stop_tx.send(()).unwrap();
+    other.join().unwrap();
+    println!("NICES {nices:?}");
+}
+
+#[test]
+fn set_process_nice_reaches_every_thread() {
+    let ns = unique_ns("nice");
+    let mut child = spawn_child("child_sets_its_process_nice", &ns);
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let nices = read_line_starting(&mut lines, "NICES");
+    let status = wait_child(&mut child, Duration::from_secs(10));
+    assert!(status.success(), "{status:?}");
+    let nices: Vec<i32> = nices
+        .trim_matches(|c| c == '[' || c == ']')
+        .split(", ")
+        .map(|n| n.parse().unwrap())
+        .collect();
+    // libtest's main thread, the test's thread and the one it started, at least.
+    assert!(nices.len() >= 3, "{nices:?}");
+    assert!(nices.iter().all(|&n| n == 7), "{nices:?}");
+}

@@ -282,6 +282,28 @@ pub fn set_thread_nice(nice: i32) -> std::io::Result<()> {
     Ok(())
 }
 
+/// Sets the nice value of every thread of this process (those started by libraries included;
+/// the nice value is per thread on Linux). Lowering it (higher priority) needs CAP_SYS_NICE.
+pub fn set_process_nice(nice: i32) -> std::io::Result<()> {
+    for entry in std::fs::read_dir("/proc/self/task")? {
+        let Some(tid) = entry?
+            .file_name()
+            .to_str()
+            .and_then(|t| t.parse::<libc::id_t>().ok())
+        else {
+            continue;
+        };
+        // SAFETY: setpriority is a plain system call; a thread that exited meanwhile is ESRCH.
+        if unsafe { libc::setpriority(libc::PRIO_PROCESS, tid, nice) } != 0 {
+            let e = std::io::Error::last_os_error();
+            if e.raw_os_error() != Some(libc::ESRCH) {
+                return Err(e);
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Run time: nanoseconds since an origin instant (the run's start), for wall-clock mode.
 #[derive(Debug, Clone, Copy)]
 pub struct RunClock {

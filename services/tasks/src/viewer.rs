@@ -55,8 +55,9 @@ pub fn run(args: ServiceArgs) -> Result<()> {
             .try_init();
     }
     stc_runtime::init_logging();
-    // First of all, so that every thread started from here on inherits it (the nice value is
-    // per thread on Linux, copied at creation).
+    // Lowest priority while the run's loop runs (watching must not slow it), raised back to show
+    // the end (`finish`). First of all, so that every thread started from here on inherits it
+    // (the nice value is per thread on Linux, copied at creation).
     if let Err(e) = stc_runtime::set_thread_nice(19) {
         tracing::debug!("viewer: cannot lower its priority: {e}");
     }
@@ -219,6 +220,13 @@ impl ViewerTask {
 
     /// Every robot's last frame is in: show it, give the clients time to receive it.
     fn finish(&mut self) {
+        // The loop is over: the end is shown at normal priority. At nice 19 beside CPU-bound
+        // processes the viewer's threads got ~1 % of a core, and a sim run's burst did not reach
+        // its clients within the launcher's grace (3 of 7 loaded runs of the live tests lost it;
+        // 7 of 7 passed at nice 0). Without CAP_SYS_NICE it stays low.
+        if let Err(e) = stc_runtime::set_process_nice(0) {
+            tracing::debug!("viewer: cannot raise its priority back: {e}");
+        }
         self.viewer.flush();
         if self.viewer.client_count() > 0 {
             std::thread::sleep(LINGER);
