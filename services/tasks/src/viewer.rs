@@ -222,7 +222,7 @@ impl ViewerTask {
     fn finish(&mut self) {
         // The loop is over: the end is shown at normal priority. At nice 19 beside CPU-bound
         // processes the viewer's threads got ~1 % of a core, and a sim run's burst did not reach
-        // its clients within the launcher's grace (3 of 7 loaded runs of the live tests lost it;
+        // its clients within the launcher's grace (4 of 11 loaded runs of the live tests lost it;
         // 7 of 7 passed at nice 0). Without CAP_SYS_NICE it stays low.
         if let Err(e) = stc_runtime::set_process_nice(0) {
             tracing::debug!("viewer: cannot raise its priority back: {e}");
