@@ -16,6 +16,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
@@ -441,15 +442,39 @@ fn service_name(topic: TopicId, ns: &Namespace) -> Result<(ServiceName, String),
     Ok((name, name_str))
 }
 
-/// An open fixed-size topic: its publish-subscribe service and its paired event service.
-/// Ports created here carry the topic's QoS.
+/// What iceoryx2 accepts as a topic's payload: a fixed-size message, or a slice of elements.
+pub trait TopicPayload: fmt::Debug + IceoryxSend + 'static {}
+impl<P: fmt::Debug + IceoryxSend + ?Sized + 'static> TopicPayload for P {}
+
+/// What iceoryx2 accepts as a topic's user header: none (`()`), or a slice message's header.
+pub trait TopicUserHeader: fmt::Debug + ZeroCopySend + 'static {}
+impl<U: fmt::Debug + ZeroCopySend + 'static> TopicUserHeader for U {}
+
+/// An open topic: its publish-subscribe service, whose messages are a payload `P` after a
+/// user header `U`, and its paired event service. A fixed-size message `T` is `Topic<T>`
+/// (no user header); a slice message is a [`SliceTopic`]. Ports created here carry the
+/// topic's QoS; what the two layouts do differently is in their `open` and `publisher`.
 #[derive(Debug)]
-pub struct Topic<T: FixedMessage> {
+pub struct Topic<P, U = ()>
+where
+    P: TopicPayload + ?Sized,
+    U: TopicUserHeader,
+{
     id: TopicId,
     name: String,
-    pubsub: PubSubFactory<Svc, T, ()>,
+    pubsub: PubSubFactory<Svc, P, U>,
     event: EventFactory<Svc>,
 }
+
+/// An open slice topic: the header `H` followed by `[H::Element]`.
+pub type SliceTopic<H> = Topic<[<H as SliceHeader>::Element], H>;
+
+/// The publish-subscribe service builder of a topic with payload `P` and user header `U`.
+type PubSubBuilder<P, U> = iceoryx2::service::builder::publish_subscribe::Builder<P, U, Svc>;
+
+/// A publisher builder of a topic with payload `P` and user header `U`.
+type PublisherBuilder<'a, P, U> =
+    iceoryx2::service::port_factory::publisher::PortFactoryPublisher<'a, Svc, P, U>;
 
 impl<T: FixedMessage> Topic<T> {
     /// Opens (or creates) the topic `T::TOPIC` in `ns` with its QoS.
@@ -460,9 +485,8 @@ impl<T: FixedMessage> Topic<T> {
     /// Opens (or creates) `topic`, which carries `T` ([`TopicId::message_topic`]), in `ns`
     /// with its QoS.
     pub fn open_as(node: &Node<Svc>, ns: &Namespace, topic: TopicId) -> Result<Self, IpcError> {
-        let qos = topic.qos();
-        let (name, name_str) = service_name(topic, ns)?;
         if topic.message_topic() != T::TOPIC {
+            let (_, name_str) = service_name(topic, ns)?;
             return Err(ipc_error(
                 topic,
                 &name_str,
@@ -470,17 +494,68 @@ impl<T: FixedMessage> Topic<T> {
                 format!("{topic} does not carry {}", T::TOPIC),
             ));
         }
-        let pubsub = node
+        Self::open_with(node, ns, topic, PubSubBuilder::<T, ()>::open_or_create)
+    }
+
+    /// A publisher with the topic's QoS (blocking back-pressure).
+    pub fn publisher(&self) -> Result<Publisher<Svc, T, ()>, IpcError> {
+        self.publisher_with(|builder| builder)
+    }
+}
+
+impl<H: SliceHeader> SliceTopic<H> {
+    /// Opens (or creates) the topic `H::TOPIC` in `ns` with its QoS.
+    pub fn open(node: &Node<Svc>, ns: &Namespace) -> Result<Self, IpcError> {
+        Self::open_with(
+            node,
+            ns,
+            H::TOPIC,
+            PubSubBuilder::<[H::Element], H>::open_or_create,
+        )
+    }
+
+    /// A publisher with the topic's QoS: its back-pressure (blocking, but for the view),
+    /// initial slice length, power-of-two growth of the data segment.
+    pub fn publisher(&self) -> Result<Publisher<Svc, [H::Element], H>, IpcError> {
+        let initial_len = self.id.qos().initial_max_slice_len.max(1);
+        self.publisher_with(|builder| {
+            builder
+                .initial_max_slice_len(initial_len)
+                .allocation_strategy(AllocationStrategy::PowerOfTwo)
+        })
+    }
+}
+
+impl<P, U> Topic<P, U>
+where
+    P: TopicPayload + ?Sized,
+    U: TopicUserHeader,
+{
+    /// Opens `topic` in `ns` with its QoS; `open_or_create` is iceoryx2's, which differs
+    /// between a fixed-size and a slice payload.
+    fn open_with(
+        node: &Node<Svc>,
+        ns: &Namespace,
+        topic: TopicId,
+        open_or_create: impl FnOnce(
+            PubSubBuilder<P, U>,
+        )
+            -> Result<PubSubFactory<Svc, P, U>, PublishSubscribeOpenOrCreateError>,
+    ) -> Result<Self, IpcError> {
+        let qos = topic.qos();
+        let (name, name_str) = service_name(topic, ns)?;
+        let builder = node
             .service_builder(&name)
-            .publish_subscribe::<T>()
+            .publish_subscribe::<P>()
+            .user_header::<U>()
             .enable_safe_overflow(qos.safe_overflow)
             .subscriber_max_buffer_size(qos.subscriber_buffer)
             .subscriber_max_borrowed_samples(qos.max_borrowed_samples)
             .history_size(qos.history)
             .max_publishers(qos.max_publishers)
             .max_subscribers(qos.max_subscribers)
-            .max_nodes(qos.max_nodes)
-            .open_or_create()
+            .max_nodes(qos.max_nodes);
+        let pubsub = open_or_create(builder)
             .map_err(|e| ipc_error(topic, &name_str, "open publish-subscribe service", e))?;
         let event = open_event(node, topic, &name, &name_str)?;
         Ok(Self {
@@ -489,6 +564,22 @@ impl<T: FixedMessage> Topic<T> {
             pubsub,
             event,
         })
+    }
+
+    /// A publisher with the topic's QoS and what `layout` adds for the payload's layout.
+    fn publisher_with(
+        &self,
+        layout: impl FnOnce(PublisherBuilder<'_, P, U>) -> PublisherBuilder<'_, P, U>,
+    ) -> Result<Publisher<Svc, P, U>, IpcError> {
+        let qos = self.id.qos();
+        let builder = self
+            .pubsub
+            .publisher_builder()
+            .max_loaned_samples(qos.max_loaned_samples)
+            .backpressure_strategy(qos.backpressure);
+        layout(builder)
+            .create()
+            .map_err(|e| ipc_error(self.id, &self.name, "create publisher", e))
     }
 
     /// The topic.
@@ -501,19 +592,8 @@ impl<T: FixedMessage> Topic<T> {
         &self.name
     }
 
-    /// A publisher with the topic's QoS (blocking back-pressure).
-    pub fn publisher(&self) -> Result<Publisher<Svc, T, ()>, IpcError> {
-        let qos = self.id.qos();
-        self.pubsub
-            .publisher_builder()
-            .max_loaned_samples(qos.max_loaned_samples)
-            .backpressure_strategy(qos.backpressure)
-            .create()
-            .map_err(|e| ipc_error(self.id, &self.name, "create publisher", e))
-    }
-
     /// A subscriber with the topic's buffer size.
-    pub fn subscriber(&self) -> Result<Subscriber<Svc, T, ()>, IpcError> {
+    pub fn subscriber(&self) -> Result<Subscriber<Svc, P, U>, IpcError> {
         self.pubsub
             .subscriber_builder()
             .buffer_size(self.id.qos().subscriber_buffer)
@@ -554,118 +634,7 @@ impl<T: FixedMessage> Topic<T> {
     }
 
     /// The underlying publish-subscribe port factory.
-    pub fn pubsub(&self) -> &PubSubFactory<Svc, T, ()> {
-        &self.pubsub
-    }
-
-    /// The underlying event port factory.
-    pub fn event(&self) -> &EventFactory<Svc> {
-        &self.event
-    }
-}
-
-/// An open slice topic (user header `H` + `[H::Element]`) and its paired event service.
-#[derive(Debug)]
-pub struct SliceTopic<H: SliceHeader> {
-    name: String,
-    pubsub: PubSubFactory<Svc, [H::Element], H>,
-    event: EventFactory<Svc>,
-}
-
-impl<H: SliceHeader> SliceTopic<H> {
-    /// Opens (or creates) the topic `H::TOPIC` in `ns` with its QoS.
-    pub fn open(node: &Node<Svc>, ns: &Namespace) -> Result<Self, IpcError> {
-        let topic = H::TOPIC;
-        let qos = topic.qos();
-        let (name, name_str) = service_name(topic, ns)?;
-        let pubsub = node
-            .service_builder(&name)
-            .publish_subscribe::<[H::Element]>()
-            .user_header::<H>()
-            .enable_safe_overflow(qos.safe_overflow)
-            .subscriber_max_buffer_size(qos.subscriber_buffer)
-            .subscriber_max_borrowed_samples(qos.max_borrowed_samples)
-            .history_size(qos.history)
-            .max_publishers(qos.max_publishers)
-            .max_subscribers(qos.max_subscribers)
-            .max_nodes(qos.max_nodes)
-            .open_or_create()
-            .map_err(|e| ipc_error(topic, &name_str, "open publish-subscribe service", e))?;
-        let event = open_event(node, topic, &name, &name_str)?;
-        Ok(Self {
-            name: name_str,
-            pubsub,
-            event,
-        })
-    }
-
-    /// The topic.
-    pub fn id(&self) -> TopicId {
-        H::TOPIC
-    }
-
-    /// The full service name.
-    pub fn service_name(&self) -> &str {
-        &self.name
-    }
-
-    /// A publisher with the topic's QoS: its back-pressure (blocking, but for the view),
-    /// initial slice length, power-of-two growth of the data segment.
-    pub fn publisher(&self) -> Result<Publisher<Svc, [H::Element], H>, IpcError> {
-        let qos = H::TOPIC.qos();
-        self.pubsub
-            .publisher_builder()
-            .max_loaned_samples(qos.max_loaned_samples)
-            .backpressure_strategy(qos.backpressure)
-            .initial_max_slice_len(qos.initial_max_slice_len.max(1))
-            .allocation_strategy(AllocationStrategy::PowerOfTwo)
-            .create()
-            .map_err(|e| ipc_error(H::TOPIC, &self.name, "create publisher", e))
-    }
-
-    /// A subscriber with the topic's buffer size.
-    pub fn subscriber(&self) -> Result<Subscriber<Svc, [H::Element], H>, IpcError> {
-        self.pubsub
-            .subscriber_builder()
-            .buffer_size(H::TOPIC.qos().subscriber_buffer)
-            .create()
-            .map_err(|e| ipc_error(H::TOPIC, &self.name, "create subscriber", e))
-    }
-
-    /// The notifier the publisher triggers after every send.
-    pub fn notifier(&self) -> Result<Notifier<Svc>, IpcError> {
-        self.event
-            .notifier_builder()
-            .default_event_id(EventId::new(event_ids::DATA))
-            .create()
-            .map_err(|e| ipc_error(H::TOPIC, &self.name, "create notifier", e))
-    }
-
-    /// The listener that wakes a subscriber's `WaitSet`.
-    pub fn listener(&self) -> Result<Listener<Svc>, IpcError> {
-        self.event
-            .listener_builder()
-            .create()
-            .map_err(|e| ipc_error(H::TOPIC, &self.name, "create listener", e))
-    }
-
-    /// Subscribers currently registered with the service.
-    pub fn number_of_subscribers(&self) -> usize {
-        self.pubsub.dynamic_config().number_of_subscribers()
-    }
-
-    /// Publishers currently registered with the service.
-    pub fn number_of_publishers(&self) -> usize {
-        self.pubsub.dynamic_config().number_of_publishers()
-    }
-
-    /// Listeners currently registered with the paired event service.
-    pub fn number_of_listeners(&self) -> usize {
-        self.event.dynamic_config().number_of_listeners()
-    }
-
-    /// The underlying publish-subscribe port factory.
-    pub fn pubsub(&self) -> &PubSubFactory<Svc, [H::Element], H> {
+    pub fn pubsub(&self) -> &PubSubFactory<Svc, P, U> {
         &self.pubsub
     }
 
@@ -677,32 +646,32 @@ impl<H: SliceHeader> SliceTopic<H> {
 
 /// Opens the uplink [`Measurement`] topic (robot → remote centre).
 pub fn open_measurement(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<Measurement>, IpcError> {
-    Topic::open(node, ns)
+    Topic::<Measurement>::open(node, ns)
 }
 
 /// Opens the downlink [`Command`] topic (scheduler → robot).
 pub fn open_command(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<Command>, IpcError> {
-    Topic::open(node, ns)
+    Topic::<Command>::open(node, ns)
 }
 
 /// Opens the [`Wake`] topic (scheduler → controller).
 pub fn open_wake(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<Wake>, IpcError> {
-    Topic::open(node, ns)
+    Topic::<Wake>::open(node, ns)
 }
 
 /// Opens the [`ControlOutput`] topic (controller → scheduler).
 pub fn open_control_output(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<ControlOutput>, IpcError> {
-    Topic::open(node, ns)
+    Topic::<ControlOutput>::open(node, ns)
 }
 
 /// Opens the [`PredictionMsg`] topic (scheduler → monitor).
 pub fn open_prediction(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<PredictionMsg>, IpcError> {
-    Topic::open(node, ns)
+    Topic::<PredictionMsg>::open(node, ns)
 }
 
 /// Opens the plan topic (trajectory generator → scheduler, controller, monitor; history 1).
 pub fn open_plan(node: &Node<Svc>, ns: &Namespace) -> Result<SliceTopic<PlanHeader>, IpcError> {
-    SliceTopic::open(node, ns)
+    SliceTopic::<PlanHeader>::open(node, ns)
 }
 
 /// Opens the ground-truth topic (plant → monitor; simulation only).
@@ -710,20 +679,20 @@ pub fn open_ground_truth(
     node: &Node<Svc>,
     ns: &Namespace,
 ) -> Result<SliceTopic<GroundTruthHeader>, IpcError> {
-    SliceTopic::open(node, ns)
+    SliceTopic::<GroundTruthHeader>::open(node, ns)
 }
 
 /// Opens the [`Status`] topic (every service → launcher; history 1).
 pub fn open_status(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<Status>, IpcError> {
-    Topic::open(node, ns)
+    Topic::<Status>::open(node, ns)
 }
 
 /// Opens the [`RunControl`] topic (launcher → services).
 pub fn open_run_control(node: &Node<Svc>, ns: &Namespace) -> Result<Topic<RunControl>, IpcError> {
-    Topic::open(node, ns)
+    Topic::<RunControl>::open(node, ns)
 }
 
 /// Opens the view topic (monitor → live viewer; drops the oldest frame, never blocks).
 pub fn open_view(node: &Node<Svc>, ns: &Namespace) -> Result<SliceTopic<ViewHeader>, IpcError> {
-    SliceTopic::open(node, ns)
+    SliceTopic::<ViewHeader>::open(node, ns)
 }

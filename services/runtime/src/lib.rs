@@ -86,13 +86,13 @@ impl core::fmt::Display for Terminated {
 impl std::error::Error for Terminated {}
 
 /// Publisher of the plan topic.
-pub type PlanPublisher = SlicePublisher<ipc_types::PlanHeader, ipc_types::PlanSegmentWire>;
+pub type PlanPublisher = SlicePublisher<ipc_types::PlanHeader>;
 /// Subscriber of the plan topic.
-pub type PlanSubscriber = SliceSubscriber<ipc_types::PlanHeader, ipc_types::PlanSegmentWire>;
+pub type PlanSubscriber = SliceSubscriber<ipc_types::PlanHeader>;
 /// Publisher of the ground-truth topic.
-pub type GroundTruthPublisher = SlicePublisher<ipc_types::GroundTruthHeader, ipc_types::PoseSampleWire>;
+pub type GroundTruthPublisher = SlicePublisher<ipc_types::GroundTruthHeader>;
 /// Subscriber of the ground-truth topic.
-pub type GroundTruthSubscriber = SliceSubscriber<ipc_types::GroundTruthHeader, ipc_types::PoseSampleWire>;
+pub type GroundTruthSubscriber = SliceSubscriber<ipc_types::GroundTruthHeader>;
 
 /// One process's iceoryx2 node in one name space, and the factory of its ports.
 #[derive(Debug)]
@@ -153,33 +153,33 @@ impl Runtime {
     }
 
     /// A publisher of `H` + `[H::Element]` on `H::TOPIC`.
-    pub fn slice_publisher<H: SliceHeader>(&self) -> Result<SlicePublisher<H, H::Element>> {
+    pub fn slice_publisher<H: SliceHeader>(&self) -> Result<SlicePublisher<H>> {
         self.slice_publisher_for(self.ns.robot_id)
     }
 
     /// A subscriber of `H` + `[H::Element]` on `H::TOPIC`.
-    pub fn slice_subscriber<H: SliceHeader>(&self) -> Result<SliceSubscriber<H, H::Element>> {
+    pub fn slice_subscriber<H: SliceHeader>(&self) -> Result<SliceSubscriber<H>> {
         self.slice_subscriber_for(self.ns.robot_id)
     }
 
     /// A publisher of `T` on `T::TOPIC` of robot `robot` (the run's, for a run topic).
     pub fn publisher_for<T: FixedMessage>(&self, robot: u32) -> Result<TopicPublisher<T>> {
-        TopicPublisher::open(&self.node, &self.ns.for_robot(robot), self.counters.clone())
+        TopicPublisher::<T>::open(&self.node, &self.ns.for_robot(robot), self.counters.clone())
     }
 
     /// A subscriber of `T` on `T::TOPIC` of robot `robot`.
     pub fn subscriber_for<T: FixedMessage>(&self, robot: u32) -> Result<TopicSubscriber<T>> {
-        TopicSubscriber::open(&self.node, &self.ns.for_robot(robot), self.counters.clone())
+        TopicSubscriber::<T>::open(&self.node, &self.ns.for_robot(robot), self.counters.clone())
     }
 
     /// A publisher of `H` + `[H::Element]` on `H::TOPIC` of robot `robot`.
-    pub fn slice_publisher_for<H: SliceHeader>(&self, robot: u32) -> Result<SlicePublisher<H, H::Element>> {
-        SlicePublisher::open(&self.node, &self.ns.for_robot(robot), self.counters.clone())
+    pub fn slice_publisher_for<H: SliceHeader>(&self, robot: u32) -> Result<SlicePublisher<H>> {
+        SlicePublisher::<H>::open(&self.node, &self.ns.for_robot(robot), self.counters.clone())
     }
 
     /// A subscriber of `H` + `[H::Element]` on `H::TOPIC` of robot `robot`.
-    pub fn slice_subscriber_for<H: SliceHeader>(&self, robot: u32) -> Result<SliceSubscriber<H, H::Element>> {
-        SliceSubscriber::open(&self.node, &self.ns.for_robot(robot), self.counters.clone())
+    pub fn slice_subscriber_for<H: SliceHeader>(&self, robot: u32) -> Result<SliceSubscriber<H>> {
+        SliceSubscriber::<H>::open(&self.node, &self.ns.for_robot(robot), self.counters.clone())
     }
 
     /// A [`Status`] of `service` (process `instance`) in `state` at run time `t_ns`, with

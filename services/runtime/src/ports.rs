@@ -13,7 +13,10 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
-use ipc_types::{FixedMessage, Namespace, SliceHeader, SliceTopic, Svc, Topic, TopicId, COUNT_SLOTS};
+use ipc_types::{
+    FixedMessage, Namespace, SliceHeader, SliceTopic, Svc, Topic, TopicId, TopicPayload, TopicUserHeader,
+    COUNT_SLOTS,
+};
 
 /// Per-topic publish and receive counts of one process, shared by all ports created from the
 /// same [`Runtime`](crate::Runtime); they fill [`Status::published`](ipc_types::Status) and
@@ -124,19 +127,27 @@ impl SeqTracker {
     }
 }
 
-/// Publishes fixed-size messages of type `T` on `T::TOPIC`.
+/// Publishes on one topic: a payload `P` after a user header `U`. A fixed-size message `T`
+/// is `TopicPublisher<T>`; a header `H` and its slice, [`SlicePublisher<H>`].
 ///
-/// [`publish`](Self::publish) sets `header.seq` (1, 2, 3, …), loans a sample, sends it,
-/// notifies the topic's event service and counts it. With the topic's QoS a full subscriber
-/// buffer makes `publish` block until the subscriber has taken a sample (back-pressure).
+/// `publish` sets `header.seq` (1, 2, 3, …), loans a sample, sends it, notifies the topic's
+/// event service and counts it. With the topic's QoS a full subscriber buffer makes `publish`
+/// block until the subscriber has taken a sample (back-pressure).
 #[derive(Debug)]
-pub struct TopicPublisher<T: FixedMessage> {
-    publisher: Publisher<Svc, T, ()>,
+pub struct TopicPublisher<P, U = ()>
+where
+    P: TopicPayload + ?Sized,
+    U: TopicUserHeader,
+{
+    publisher: Publisher<Svc, P, U>,
     notifier: Notifier<Svc>,
-    topic: Topic<T>,
+    topic: Topic<P, U>,
     seq: u64,
     counters: Counters,
 }
+
+/// Publishes slice messages: a user header `H` followed by `[H::Element]`.
+pub type SlicePublisher<H> = TopicPublisher<[<H as SliceHeader>::Element], H>;
 
 impl<T: FixedMessage> TopicPublisher<T> {
     /// Opens `T::TOPIC` in `ns` and creates the publisher and notifier.
@@ -148,14 +159,7 @@ impl<T: FixedMessage> TopicPublisher<T> {
     pub fn open_as(node: &Node<Svc>, ns: &Namespace, topic: TopicId, counters: Counters) -> Result<Self> {
         let topic = Topic::<T>::open_as(node, ns, topic)?;
         let publisher = topic.publisher()?;
-        let notifier = topic.notifier()?;
-        Ok(Self {
-            publisher,
-            notifier,
-            topic,
-            seq: 0,
-            counters,
-        })
+        Self::with(topic, publisher, counters)
     }
 
     /// Numbers, sends and announces `value`; returns the sequence number it was given.
@@ -170,6 +174,60 @@ impl<T: FixedMessage> TopicPublisher<T> {
             .write_payload(value)
             .send()
             .with_context(|| format!("sending on {}", self.topic.service_name()))?;
+        self.sent(seq)
+    }
+}
+
+impl<H: SliceHeader> SlicePublisher<H> {
+    /// Opens `H::TOPIC` in `ns` and creates the publisher and notifier.
+    pub fn open(node: &Node<Svc>, ns: &Namespace, counters: Counters) -> Result<Self> {
+        let topic = SliceTopic::<H>::open(node, ns)?;
+        let publisher = topic.publisher()?;
+        Self::with(topic, publisher, counters)
+    }
+
+    /// Numbers `header`, copies `elements` into a loaned slice, sends and announces it;
+    /// returns the sequence number. The data segment grows by powers of two as needed.
+    pub fn publish(&mut self, mut header: H, elements: &[H::Element]) -> Result<u64> {
+        let seq = self.seq + 1;
+        header.header_mut().seq = seq;
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(elements.len())
+            .with_context(|| {
+                format!(
+                    "loaning a slice of {} on {}",
+                    elements.len(),
+                    self.topic.service_name()
+                )
+            })?;
+        *sample.user_header_mut() = header;
+        sample
+            .write_from_slice(elements)
+            .send()
+            .with_context(|| format!("sending on {}", self.topic.service_name()))?;
+        self.sent(seq)
+    }
+}
+
+impl<P, U> TopicPublisher<P, U>
+where
+    P: TopicPayload + ?Sized,
+    U: TopicUserHeader,
+{
+    fn with(topic: Topic<P, U>, publisher: Publisher<Svc, P, U>, counters: Counters) -> Result<Self> {
+        let notifier = topic.notifier()?;
+        Ok(Self {
+            publisher,
+            notifier,
+            topic,
+            seq: 0,
+            counters,
+        })
+    }
+
+    /// After the send of message `seq`: counts it and announces it.
+    fn sent(&mut self, seq: u64) -> Result<u64> {
         self.seq = seq;
         self.counters.add_published(self.topic.id());
         self.notifier
@@ -203,7 +261,7 @@ impl<T: FixedMessage> TopicPublisher<T> {
     }
 
     /// The open topic.
-    pub fn topic(&self) -> &Topic<T> {
+    pub fn topic(&self) -> &Topic<P, U> {
         &self.topic
     }
 
@@ -213,7 +271,11 @@ impl<T: FixedMessage> TopicPublisher<T> {
     }
 }
 
-impl<T: FixedMessage> Connectable for TopicPublisher<T> {
+impl<P, U> Connectable for TopicPublisher<P, U>
+where
+    P: TopicPayload + ?Sized,
+    U: TopicUserHeader,
+{
     fn topic_id(&self) -> TopicId {
         self.topic.id()
     }
@@ -232,16 +294,31 @@ impl<T: FixedMessage> Connectable for TopicPublisher<T> {
     }
 }
 
-/// Receives fixed-size messages of type `T` from `T::TOPIC`.
+impl<P, U> PublisherPort for TopicPublisher<P, U>
+where
+    P: TopicPayload + ?Sized,
+    U: TopicUserHeader,
+{
+}
+
+/// Receives from one topic: a payload `P` after a user header `U`. A fixed-size message `T`
+/// is `TopicSubscriber<T>`; a header `H` and its slice, [`SliceSubscriber<H>`].
 #[derive(Debug)]
-pub struct TopicSubscriber<T: FixedMessage> {
-    subscriber: Subscriber<Svc, T, ()>,
+pub struct TopicSubscriber<P, U = ()>
+where
+    P: TopicPayload + ?Sized,
+    U: TopicUserHeader,
+{
+    subscriber: Subscriber<Svc, P, U>,
     listener: Rc<Listener<Svc>>,
-    topic: Topic<T>,
+    topic: Topic<P, U>,
     received: u64,
     seq: SeqTracker,
     counters: Counters,
 }
+
+/// Receives slice messages: a user header `H` followed by `[H::Element]`.
+pub type SliceSubscriber<H> = TopicSubscriber<[<H as SliceHeader>::Element], H>;
 
 impl<T: FixedMessage> TopicSubscriber<T> {
     /// Opens `T::TOPIC` in `ns` and creates the subscriber and its listener.
@@ -251,28 +328,13 @@ impl<T: FixedMessage> TopicSubscriber<T> {
 
     /// Opens `topic` (which carries `T`) in `ns` and creates the subscriber and its listener.
     pub fn open_as(node: &Node<Svc>, ns: &Namespace, topic: TopicId, counters: Counters) -> Result<Self> {
-        let topic = Topic::<T>::open_as(node, ns, topic)?;
-        let subscriber = topic.subscriber()?;
-        let listener = Rc::new(topic.listener()?);
-        Ok(Self {
-            subscriber,
-            listener,
-            topic,
-            received: 0,
-            seq: SeqTracker::default(),
-            counters,
-        })
+        Self::with(Topic::<T>::open_as(node, ns, topic)?, counters)
     }
 
     fn take(&mut self) -> Result<Option<Sample<Svc, T, ()>>> {
-        let sample = self
-            .subscriber
-            .receive()
-            .with_context(|| format!("receiving on {}", self.topic.service_name()))?;
+        let sample = self.subscriber.receive().with_context(|| self.receiving())?;
         if let Some(s) = &sample {
-            self.received += 1;
-            self.counters.add_received(self.topic.id());
-            self.seq.observe(s.origin(), s.payload().header().seq);
+            self.count(s.origin(), s.payload().header().seq);
         }
         Ok(sample)
     }
@@ -291,6 +353,63 @@ impl<T: FixedMessage> TopicSubscriber<T> {
         }
         Ok(n)
     }
+}
+
+impl<H: SliceHeader> SliceSubscriber<H> {
+    /// Opens `H::TOPIC` in `ns` and creates the subscriber and its listener.
+    pub fn open(node: &Node<Svc>, ns: &Namespace, counters: Counters) -> Result<Self> {
+        Self::with(SliceTopic::<H>::open(node, ns)?, counters)
+    }
+
+    /// Takes the next message, if any, without copying it out of shared memory.
+    pub fn try_recv(&mut self) -> Result<Option<SliceSample<H>>> {
+        let sample = self.subscriber.receive().with_context(|| self.receiving())?;
+        if let Some(s) = &sample {
+            self.count(s.origin(), s.user_header().header().seq);
+        }
+        Ok(sample.map(SliceSample))
+    }
+
+    /// Hands every pending message to `f` as `(&header, &[elements])`, in order; returns how
+    /// many there were.
+    pub fn drain(&mut self, mut f: impl FnMut(&H, &[H::Element])) -> Result<usize> {
+        let mut n = 0;
+        while let Some(sample) = self.try_recv()? {
+            f(sample.header(), sample.elements());
+            n += 1;
+        }
+        Ok(n)
+    }
+}
+
+impl<P, U> TopicSubscriber<P, U>
+where
+    P: TopicPayload + ?Sized,
+    U: TopicUserHeader,
+{
+    fn with(topic: Topic<P, U>, counters: Counters) -> Result<Self> {
+        let subscriber = topic.subscriber()?;
+        let listener = Rc::new(topic.listener()?);
+        Ok(Self {
+            subscriber,
+            listener,
+            topic,
+            received: 0,
+            seq: SeqTracker::default(),
+            counters,
+        })
+    }
+
+    /// Counts a received message from publisher `origin` with sequence number `seq`.
+    fn count(&mut self, origin: UniquePublisherId, seq: u64) {
+        self.received += 1;
+        self.counters.add_received(self.topic.id());
+        self.seq.observe(origin, seq);
+    }
+
+    fn receiving(&self) -> String {
+        format!("receiving on {}", self.topic.service_name())
+    }
 
     /// Messages received so far.
     pub fn received(&self) -> u64 {
@@ -304,12 +423,16 @@ impl<T: FixedMessage> TopicSubscriber<T> {
     }
 
     /// The open topic.
-    pub fn topic(&self) -> &Topic<T> {
+    pub fn topic(&self) -> &Topic<P, U> {
         &self.topic
     }
 }
 
-impl<T: FixedMessage> Connectable for TopicSubscriber<T> {
+impl<P, U> Connectable for TopicSubscriber<P, U>
+where
+    P: TopicPayload + ?Sized,
+    U: TopicUserHeader,
+{
     fn topic_id(&self) -> TopicId {
         self.topic.id()
     }
@@ -323,10 +446,18 @@ impl<T: FixedMessage> Connectable for TopicSubscriber<T> {
     }
 }
 
-impl<T: FixedMessage> SubscriberPort for TopicSubscriber<T> {}
-impl<T: FixedMessage> PublisherPort for TopicPublisher<T> {}
+impl<P, U> SubscriberPort for TopicSubscriber<P, U>
+where
+    P: TopicPayload + ?Sized,
+    U: TopicUserHeader,
+{
+}
 
-impl<T: FixedMessage> Attachable for TopicSubscriber<T> {
+impl<P, U> Attachable for TopicSubscriber<P, U>
+where
+    P: TopicPayload + ?Sized,
+    U: TopicUserHeader,
+{
     fn topic_id(&self) -> TopicId {
         self.topic.id()
     }
@@ -335,254 +466,18 @@ impl<T: FixedMessage> Attachable for TopicSubscriber<T> {
     }
 }
 
-/// Publishes slice messages: a user header `H` followed by `[E]` (`E = H::Element`).
-#[derive(Debug)]
-pub struct SlicePublisher<H: SliceHeader<Element = E>, E: Copy + core::fmt::Debug + ZeroCopySend + 'static> {
-    publisher: Publisher<Svc, [E], H>,
-    notifier: Notifier<Svc>,
-    topic: SliceTopic<H>,
-    seq: u64,
-    counters: Counters,
-}
-
-impl<H, E> SlicePublisher<H, E>
-where
-    H: SliceHeader<Element = E>,
-    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
-{
-    /// Opens `H::TOPIC` in `ns` and creates the publisher and notifier.
-    pub fn open(node: &Node<Svc>, ns: &Namespace, counters: Counters) -> Result<Self> {
-        let topic = SliceTopic::<H>::open(node, ns)?;
-        let publisher = topic.publisher()?;
-        let notifier = topic.notifier()?;
-        Ok(Self {
-            publisher,
-            notifier,
-            topic,
-            seq: 0,
-            counters,
-        })
-    }
-
-    /// Numbers `header`, copies `elements` into a loaned slice, sends and announces it;
-    /// returns the sequence number. The data segment grows by powers of two as needed.
-    pub fn publish(&mut self, mut header: H, elements: &[E]) -> Result<u64> {
-        let seq = self.seq + 1;
-        header.header_mut().seq = seq;
-        let mut sample = self
-            .publisher
-            .loan_slice_uninit(elements.len())
-            .with_context(|| {
-                format!(
-                    "loaning a slice of {} on {}",
-                    elements.len(),
-                    self.topic.service_name()
-                )
-            })?;
-        *sample.user_header_mut() = header;
-        sample
-            .write_from_slice(elements)
-            .send()
-            .with_context(|| format!("sending on {}", self.topic.service_name()))?;
-        self.seq = seq;
-        self.counters.add_published(H::TOPIC);
-        self.notifier
-            .notify()
-            .with_context(|| format!("notifying on {}", self.topic.service_name()))?;
-        Ok(seq)
-    }
-
-    /// Messages published so far (= the last sequence number).
-    pub fn published(&self) -> u64 {
-        self.seq
-    }
-
-    /// Continues the numbering of a predecessor that published `n` messages (see
-    /// [`TopicPublisher::resume_numbering`]).
-    pub fn resume_numbering(&mut self, n: u64) {
-        self.seq = n;
-        self.counters.set_published(H::TOPIC, n);
-    }
-
-    /// Connects to subscribers that appeared since the last send (delivering the topic's
-    /// history to them) and notifies every listener. Nothing is published.
-    pub fn redeliver(&self) -> Result<()> {
-        Connectable::update_connections(self)?;
-        self.notifier
-            .notify()
-            .with_context(|| format!("notifying on {}", self.topic.service_name()))?;
-        Ok(())
-    }
-
-    /// The open topic.
-    pub fn topic(&self) -> &SliceTopic<H> {
-        &self.topic
-    }
-
-    /// Subscribers currently registered with the topic.
-    pub fn subscriber_count(&self) -> usize {
-        self.topic.number_of_subscribers()
-    }
-}
-
-impl<H, E> Connectable for SlicePublisher<H, E>
-where
-    H: SliceHeader<Element = E>,
-    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
-{
-    fn topic_id(&self) -> TopicId {
-        H::TOPIC
-    }
-    fn peer_count(&self) -> usize {
-        self.topic
-            .number_of_subscribers()
-            .min(self.topic.number_of_listeners())
-    }
-    fn update_connections(&self) -> Result<()> {
-        self.publisher
-            .update_connections()
-            .with_context(|| format!("connecting on {}", self.topic.service_name()))?;
-        self.notifier
-            .update_connections()
-            .with_context(|| format!("connecting on {}", self.topic.service_name()))
-    }
-}
-
 /// A received slice message, still in shared memory; dropping it returns the sample.
 #[derive(Debug)]
-pub struct SliceSample<H: SliceHeader<Element = E>, E: ZeroCopySend + core::fmt::Debug + 'static>(
-    Sample<Svc, [E], H>,
-);
+pub struct SliceSample<H: SliceHeader>(Sample<Svc, [H::Element], H>);
 
-impl<H, E> SliceSample<H, E>
-where
-    H: SliceHeader<Element = E>,
-    E: ZeroCopySend + core::fmt::Debug + 'static,
-{
+impl<H: SliceHeader> SliceSample<H> {
     /// The user header.
     pub fn header(&self) -> &H {
         self.0.user_header()
     }
 
     /// The elements.
-    pub fn elements(&self) -> &[E] {
+    pub fn elements(&self) -> &[H::Element] {
         self.0.payload()
-    }
-}
-
-/// Receives slice messages: a user header `H` followed by `[E]` (`E = H::Element`).
-#[derive(Debug)]
-pub struct SliceSubscriber<H: SliceHeader<Element = E>, E: ZeroCopySend + core::fmt::Debug + 'static> {
-    subscriber: Subscriber<Svc, [E], H>,
-    listener: Rc<Listener<Svc>>,
-    topic: SliceTopic<H>,
-    received: u64,
-    seq: SeqTracker,
-    counters: Counters,
-}
-
-impl<H, E> SliceSubscriber<H, E>
-where
-    H: SliceHeader<Element = E>,
-    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
-{
-    /// Opens `H::TOPIC` in `ns` and creates the subscriber and its listener.
-    pub fn open(node: &Node<Svc>, ns: &Namespace, counters: Counters) -> Result<Self> {
-        let topic = SliceTopic::<H>::open(node, ns)?;
-        let subscriber = topic.subscriber()?;
-        let listener = Rc::new(topic.listener()?);
-        Ok(Self {
-            subscriber,
-            listener,
-            topic,
-            received: 0,
-            seq: SeqTracker::default(),
-            counters,
-        })
-    }
-
-    /// Takes the next message, if any, without copying it out of shared memory.
-    pub fn try_recv(&mut self) -> Result<Option<SliceSample<H, E>>> {
-        let sample = self
-            .subscriber
-            .receive()
-            .with_context(|| format!("receiving on {}", self.topic.service_name()))?;
-        Ok(sample.map(|s| {
-            self.received += 1;
-            self.counters.add_received(H::TOPIC);
-            self.seq.observe(s.origin(), s.user_header().header().seq);
-            SliceSample(s)
-        }))
-    }
-
-    /// Hands every pending message to `f` as `(&header, &[elements])`, in order; returns how
-    /// many there were.
-    pub fn drain(&mut self, mut f: impl FnMut(&H, &[E])) -> Result<usize> {
-        let mut n = 0;
-        while let Some(sample) = self.try_recv()? {
-            f(sample.header(), sample.elements());
-            n += 1;
-        }
-        Ok(n)
-    }
-
-    /// Messages received so far.
-    pub fn received(&self) -> u64 {
-        self.received
-    }
-
-    /// Messages missing between consecutive sequence numbers of the same publisher.
-    pub fn seq_gaps(&self) -> u64 {
-        self.seq.gaps
-    }
-
-    /// The open topic.
-    pub fn topic(&self) -> &SliceTopic<H> {
-        &self.topic
-    }
-}
-
-impl<H, E> Connectable for SliceSubscriber<H, E>
-where
-    H: SliceHeader<Element = E>,
-    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
-{
-    fn topic_id(&self) -> TopicId {
-        H::TOPIC
-    }
-    fn peer_count(&self) -> usize {
-        self.topic.number_of_publishers()
-    }
-    fn update_connections(&self) -> Result<()> {
-        self.subscriber
-            .update_connections()
-            .with_context(|| format!("connecting on {}", self.topic.service_name()))
-    }
-}
-
-impl<H, E> SubscriberPort for SliceSubscriber<H, E>
-where
-    H: SliceHeader<Element = E>,
-    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
-{
-}
-
-impl<H, E> PublisherPort for SlicePublisher<H, E>
-where
-    H: SliceHeader<Element = E>,
-    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
-{
-}
-
-impl<H, E> Attachable for SliceSubscriber<H, E>
-where
-    H: SliceHeader<Element = E>,
-    E: Copy + core::fmt::Debug + ZeroCopySend + 'static,
-{
-    fn topic_id(&self) -> TopicId {
-        H::TOPIC
-    }
-    fn listener(&self) -> Rc<Listener<Svc>> {
-        Rc::clone(&self.listener)
     }
 }

@@ -12,7 +12,7 @@ use ipc_types::contract::{Contract, SliceContract};
 use ipc_types::{
     Command, ControlOutput, FixedMessage, GroundTruthHeader, LinkDelay, Measurement, MediumStep, Namespace,
     PlanHeader, PredictionMsg, Refusal, RunCommand, RunControl, ServiceId, ServiceState, SliceHeader, Status,
-    StatusEvent, TopicId, ViewHeader, Wake,
+    StatusEvent, TopicId, TopicPayload, TopicUserHeader, ViewHeader, Wake,
 };
 use stc_core::fleet::FleetSpec;
 use stc_core::{Nanos, RunSpec, Scenario};
@@ -161,7 +161,7 @@ impl<T: AsMsg> Subscription for FixedSub<T> {
 }
 
 struct SliceSub<H: SliceHeader> {
-    port: SliceSubscriber<H, H::Element>,
+    port: SliceSubscriber<H>,
     robot: u32,
 }
 
@@ -213,7 +213,11 @@ pub(crate) trait Publication {
     fn resume_numbering(&mut self, n: u64);
 }
 
-impl<T: FixedMessage> Publication for TopicPublisher<T> {
+impl<P, U> Publication for TopicPublisher<P, U>
+where
+    P: TopicPayload + ?Sized,
+    U: TopicUserHeader,
+{
     fn any_mut(&mut self) -> &mut dyn Any {
         self
     }
@@ -222,18 +226,6 @@ impl<T: FixedMessage> Publication for TopicPublisher<T> {
     }
     fn resume_numbering(&mut self, n: u64) {
         TopicPublisher::resume_numbering(self, n)
-    }
-}
-
-impl<H: SliceHeader> Publication for SlicePublisher<H, H::Element> {
-    fn any_mut(&mut self) -> &mut dyn Any {
-        self
-    }
-    fn redeliver(&self) -> Result<()> {
-        SlicePublisher::redeliver(self)
-    }
-    fn resume_numbering(&mut self, n: u64) {
-        SlicePublisher::resume_numbering(self, n)
     }
 }
 
@@ -297,7 +289,7 @@ impl Publishers {
             .ok_or_else(|| anyhow!("{topic} is not published as {}", std::any::type_name::<T>()))
     }
 
-    pub(crate) fn slice<H: SliceHeader>(&mut self, robot: u32) -> Result<&mut SlicePublisher<H, H::Element>> {
+    pub(crate) fn slice<H: SliceHeader>(&mut self, robot: u32) -> Result<&mut SlicePublisher<H>> {
         self.erased(H::TOPIC, robot)?
             .any_mut()
             .downcast_mut()
