@@ -102,10 +102,10 @@ pub struct FleetCapacityArgs {
     /// A single-robot scenario file in TOML (its [medium] is the shared channel).
     #[arg(long, value_name = "FILE")]
     pub scenario: Option<PathBuf>,
-    /// The rule to sweep: lyapunov[:V0] | periodic:SECONDS | error:THRESHOLD | continuous.
-    /// Repeat it to sweep several rules one after the other (one table each, one line each
-    /// in the --plot figures).
-    #[arg(long, value_name = "RULE", required = true)]
+    #[arg(long, value_name = "RULE", required = true, help = concat!(
+        "The rule to sweep: ", crate::input::rule_syntax!(), ". Repeat it to sweep several rules \
+         one after the other (one table each, one line each in the --plot figures)"
+    ))]
     pub trigger: Vec<String>,
     /// The largest fleet the search tries: N doubles from 1 until the criterion fails or
     /// this is reached, then bisects to the capacity.

@@ -9,6 +9,15 @@ use std::path::PathBuf;
 /// The default scenario of every command that runs one.
 pub const DEFAULT_PRESET: &str = "paper-experiment";
 
+/// Every rule `--trigger` takes, for the commands' `--help`.
+macro_rules! rule_syntax {
+    () => {
+        "lyapunov[:V0] | periodic:SECONDS | error:THRESHOLD | continuous | decay:SIGMA[:V0] | \
+         iss:SIGMA:GAMMA[:V0] | level:RHO[:V0] (see README.md, Commands)"
+    };
+}
+pub(crate) use rule_syntax;
+
 /// Which scenario to run, and with which rule.
 #[derive(Args, Debug, Clone, Default)]
 pub struct ScenarioArgs {
@@ -18,9 +27,8 @@ pub struct ScenarioArgs {
     /// A scenario file in TOML (start from `stc presets --show NAME`).
     #[arg(long, value_name = "FILE")]
     pub scenario: Option<PathBuf>,
-    /// Override the scenario's triggering rule:
-    /// lyapunov[:V0] | periodic:SECONDS | error:THRESHOLD | continuous.
-    #[arg(long, value_name = "RULE")]
+    // The rule's syntax is `Scenario::with_trigger`'s.
+    #[arg(long, value_name = "RULE", help = concat!("Override the scenario's triggering rule: ", rule_syntax!()))]
     pub trigger: Option<String>,
 }
 
