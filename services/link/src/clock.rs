@@ -177,8 +177,9 @@ impl Default for OffsetEstimator {
 }
 
 impl OffsetEstimator {
-    /// Default window: 16 samples (with one exchange every 250 ms, the last 4 s; short enough
-    /// that the drift between two hosts' clocks, a few ppm, stays far below a microsecond).
+    /// Default window: 16 samples (with the bridge's one exchange every 50 ms, the last 0.8 s;
+    /// short enough that the drift between two hosts' clocks, a few ppm, stays far below a
+    /// microsecond).
     pub const DEFAULT_WINDOW: usize = 16;
 
     /// An estimator over the last `capacity` samples (at least 1).
