@@ -23,8 +23,8 @@ pub const TABLE_1_ERROR_THRESHOLDS: [f64; 3] = [1.0, 2.0, 5.0];
 /// (100 runs, seed 1).
 pub const TABLE_2_ERROR_THRESHOLDS: [f64; 3] = [0.05, 0.1, 0.25];
 /// Error-rule thresholds of Table 3, picked by the same sweep and rule on the experiment's
-/// single run.
-pub const TABLE_3_ERROR_THRESHOLDS: [f64; 3] = [0.25, 0.5, 1.0];
+/// single run (tested: `table_3_runs_the_thresholds_its_sweep_picks`).
+pub const TABLE_3_ERROR_THRESHOLDS: [f64; 3] = [1.0, 2.0, 5.0];
 
 /// Initial poses of Table 1 (reaching the origin): distance uniform in `[0, 425]` m, bearing
 /// and heading uniform.

@@ -88,3 +88,13 @@ fn the_progress_callback_sees_every_run() {
         stc_experiments::total_runs(TableId::Track, c.runs)
     );
 }
+
+/// Table 3's error-rule rows run the three thresholds its own sweep picks (one run each, so
+/// the sweep is cheap enough to test): the constant cannot drift from the preset.
+#[test]
+fn table_3_runs_the_thresholds_its_sweep_picks() {
+    use stc_experiments::sweep::{sweep_error, SWEEP_GRID};
+    use stc_experiments::tables::TABLE_3_ERROR_THRESHOLDS;
+    let sweep = sweep_error(TableId::Experiment, &SWEEP_GRID, &cfg(1, 2), &in_process, &|| {}).unwrap();
+    assert_eq!(sweep.picked, TABLE_3_ERROR_THRESHOLDS.to_vec());
+}
