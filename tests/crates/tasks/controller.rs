@@ -7,18 +7,11 @@ use ipc_types::messages::{ControlOutput, Header, Wake};
 use ipc_types::Refusal;
 use proptest::prelude::*;
 
-use super::{corruption, non_finite, Corruption};
+use super::{
+    corruption, mask, preset_run, wild_f64, wild_index, wild_time, Corruption, Mask, HORIZON, PRESETS,
+};
 use stc_core::{Nanos, RunSpec};
 use stc_tasks::controller::ControllerLogic;
-
-/// A short run of a preset, so that the horizon is within reach of the generated instants.
-fn spec(preset: &str) -> RunSpec {
-    let mut s = stc_core::preset(preset).unwrap();
-    s.horizon_s = 6.0;
-    s.compile().unwrap()
-}
-
-const PRESETS: [&str; 3] = ["paper-reach", "paper-track", "paper-experiment"];
 
 /// One message into the controller.
 #[derive(Clone, Debug)]
@@ -90,39 +83,14 @@ fn inputs_of(plan_late: bool, wakes: &[Wake]) -> Vec<Input> {
     inputs
 }
 
-fn wild_f64() -> impl Strategy<Value = f64> {
-    prop_oneof![
-        non_finite(),
-        Just(f64::MAX),
-        Just(f64::MIN),
-        Just(f64::MIN_POSITIVE),
-        Just(0.0),
-        Just(-0.0),
-        Just(1e200),
-        Just(-1e300),
-        -30.0..30.0f64,
-        any::<f64>(),
-    ]
-}
-
-fn wild_time() -> impl Strategy<Value = Nanos> {
-    prop_oneof![
-        Just(i64::MIN),
-        Just(i64::MAX),
-        Just(-1i64),
-        Just(0i64),
-        Just(6_000_000_000i64),
-        0..7_000_000_000i64,
-        any::<i64>(),
-    ]
-}
-
-fn wild_index() -> impl Strategy<Value = u64> {
-    prop_oneof![0..8u64, Just(u64::MAX), any::<u64>()]
-}
-
 fn wild_wake() -> impl Strategy<Value = Wake> {
-    (wild_index(), wild_time(), wild_f64(), wild_f64(), wild_f64())
+    (
+        wild_index(0..8),
+        wild_time(Just(HORIZON)),
+        wild_f64(-30.0..30.0),
+        wild_f64(-30.0..30.0),
+        wild_f64(-30.0..30.0),
+    )
         .prop_map(|(k, t, x, y, theta)| wake(k, t, x, y, theta))
 }
 
@@ -134,35 +102,24 @@ enum Step {
     /// The next message of the valid sequence.
     Next,
     /// The next valid wake-up with the fields of `mask` replaced by `with`'s (not consuming it).
-    Mutated { mask: u8, with: Wake },
+    Mutated { mask: Mask, with: Wake },
 }
 
 fn step() -> impl Strategy<Value = Step> {
     prop_oneof![
         2 => wild_wake().prop_map(Step::Wild),
         3 => Just(Step::Next),
-        3 => (any::<u8>(), wild_wake()).prop_map(|(mask, with)| Step::Mutated { mask, with }),
+        3 => (mask(), wild_wake()).prop_map(|(mask, with)| Step::Mutated { mask, with }),
     ]
 }
 
-fn mutate(w: &Wake, mask: u8, with: &Wake) -> Wake {
+fn mutate(w: &Wake, mask: Mask, with: &Wake) -> Wake {
     let mut w = *w;
-    let on = |bit: u8| mask & (1 << bit) != 0;
-    if on(0) {
-        w.update_index = with.update_index;
-    }
-    if on(1) {
-        w.sample_time_ns = with.sample_time_ns;
-    }
-    if on(2) {
-        w.x = with.x;
-    }
-    if on(3) {
-        w.y = with.y;
-    }
-    if on(4) {
-        w.theta = with.theta;
-    }
+    mask.set(0, &mut w.update_index, with.update_index);
+    mask.set(1, &mut w.sample_time_ns, with.sample_time_ns);
+    mask.set(2, &mut w.x, with.x);
+    mask.set(3, &mut w.y, with.y);
+    mask.set(4, &mut w.theta, with.theta);
     w
 }
 
@@ -233,7 +190,7 @@ proptest! {
         (plan_late, wakes) in valid_run(),
         steps in proptest::collection::vec(step(), 0..40),
     ) {
-        let spec = spec(PRESETS[p]);
+        let spec = preset_run(PRESETS[p], None);
         let mut valid = inputs_of(plan_late, &wakes).into_iter().peekable();
         let mut fuzzed = ControllerLogic::new(&spec);
         let mut clean = ControllerLogic::new(&spec);
@@ -268,7 +225,7 @@ proptest! {
         (plan_late, wakes) in valid_run(),
         injections in proptest::collection::vec(proptest::collection::vec(corruption(), 0..4), 1..8),
     ) {
-        let spec = spec(PRESETS[p]);
+        let spec = preset_run(PRESETS[p], None);
         assert!(wakes.iter().all(|w| w.sample_time_ns <= spec.trigger.horizon));
         let inputs = inputs_of(plan_late, &wakes);
         let mut clean = ControllerLogic::new(&spec);

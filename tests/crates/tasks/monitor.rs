@@ -11,19 +11,13 @@ use ipc_types::messages::{
 use ipc_types::Refusal;
 use proptest::prelude::*;
 
-use super::non_finite;
+use super::{
+    mask, non_finite, preset_run, wild_code, wild_f64, wild_index, wild_time, Mask, HORIZON, PRESETS,
+};
 use stc_core::{Nanos, Phase, RunReport, RunSpec, Velocity};
 use stc_tasks::monitor::{MonitorLogic, PublisherCounts};
 
-const PRESETS: [&str; 3] = ["paper-reach", "paper-track", "paper-experiment"];
 const TRIGGERS: [&str; 3] = ["lyapunov", "periodic:0.5", "error:0.25"];
-
-/// A short run of a preset under a rule.
-fn spec(preset: &str, trigger: &str) -> RunSpec {
-    let mut s = stc_core::preset(preset).unwrap().with_trigger(trigger).unwrap();
-    s.horizon_s = 6.0;
-    s.compile().unwrap()
-}
 
 /// One message into the monitor.
 #[derive(Clone, Debug)]
@@ -171,43 +165,10 @@ fn recorded(m: &mut MonitorLogic) -> (String, u64, bool, String) {
     )
 }
 
-fn wild_f64() -> impl Strategy<Value = f64> {
-    prop_oneof![
-        non_finite(),
-        Just(f64::MAX),
-        Just(f64::MIN),
-        Just(0.0),
-        Just(-0.0),
-        Just(1e300),
-        -30.0..30.0f64,
-        any::<f64>(),
-    ]
-}
-
-fn wild_time() -> impl Strategy<Value = Nanos> {
-    prop_oneof![
-        Just(i64::MIN),
-        Just(i64::MAX),
-        Just(-1i64),
-        Just(0i64),
-        Just(6_000_000_000i64),
-        0..7_000_000_000i64,
-        any::<i64>(),
-    ]
-}
-
-fn wild_index() -> impl Strategy<Value = u64> {
-    prop_oneof![0..8u64, Just(u64::MAX), any::<u64>()]
-}
-
-fn wild_code() -> impl Strategy<Value = u8> {
-    prop_oneof![0..7u8, any::<u8>()]
-}
-
 /// Arbitrary field values; `mask` says which fields of a valid message they replace.
 #[derive(Clone, Debug)]
 struct Mutation {
-    mask: u16,
+    mask: Mask,
     floats: [f64; 4],
     times: [Nanos; 3],
     index: u64,
@@ -218,24 +179,34 @@ struct Mutation {
 
 fn wild_samples() -> impl Strategy<Value = Vec<PoseSampleWire>> {
     proptest::collection::vec(
-        (wild_time(), wild_f64(), wild_f64(), wild_f64()).prop_map(|(t_ns, x, y, theta)| PoseSampleWire {
-            t_ns,
-            x,
-            y,
-            theta,
-        }),
+        (
+            wild_time(Just(HORIZON)),
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+        )
+            .prop_map(|(t_ns, x, y, theta)| PoseSampleWire { t_ns, x, y, theta }),
         0..4,
     )
 }
 
 fn mutation() -> impl Strategy<Value = Mutation> {
     (
-        any::<u16>(),
-        [wild_f64(), wild_f64(), wild_f64(), wild_f64()],
-        [wild_time(), wild_time(), wild_time()],
-        wild_index(),
+        mask(),
+        [
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+        ],
+        [
+            wild_time(Just(HORIZON)),
+            wild_time(Just(HORIZON)),
+            wild_time(Just(HORIZON)),
+        ],
+        wild_index(0..8),
         prop_oneof![0..40u64, any::<u64>()],
-        [wild_code(), wild_code(), wild_code()],
+        [wild_code(0..7), wild_code(0..7), wild_code(0..7)],
         wild_samples(),
     )
         .prop_map(|(mask, floats, times, index, seq, codes, samples)| Mutation {
@@ -250,16 +221,6 @@ fn mutation() -> impl Strategy<Value = Mutation> {
 }
 
 impl Mutation {
-    fn on(&self, bit: u16) -> bool {
-        self.mask & (1 << bit) != 0
-    }
-
-    fn set<T: Copy>(&self, bit: u16, field: &mut T, value: T) {
-        if self.on(bit) {
-            *field = value;
-        }
-    }
-
     /// `msg` with the selected fields replaced.
     fn apply(&self, msg: &Msg) -> Msg {
         let [f0, f1, f2, f3] = self.floats;
@@ -269,51 +230,51 @@ impl Mutation {
         match &mut msg {
             Msg::Plan => {}
             Msg::Measurement(m) => {
-                self.set(0, &mut m.x, f0);
-                self.set(1, &mut m.y, f1);
-                self.set(2, &mut m.theta, f2);
-                self.set(3, &mut m.sample_time_ns, t0);
-                self.set(4, &mut m.update_index, self.index);
-                self.set(5, &mut m.header.seq, self.seq);
+                self.mask.set(0, &mut m.x, f0);
+                self.mask.set(1, &mut m.y, f1);
+                self.mask.set(2, &mut m.theta, f2);
+                self.mask.set(3, &mut m.sample_time_ns, t0);
+                self.mask.set(4, &mut m.update_index, self.index);
+                self.mask.set(5, &mut m.header.seq, self.seq);
             }
             Msg::Command(c) => {
-                self.set(0, &mut c.v, f0);
-                self.set(1, &mut c.w, f1);
-                self.set(2, &mut c.t_k_ns, t0);
-                self.set(3, &mut c.t_next_ns, t1);
-                self.set(4, &mut c.update_index, self.index);
-                self.set(5, &mut c.header.seq, self.seq);
+                self.mask.set(0, &mut c.v, f0);
+                self.mask.set(1, &mut c.w, f1);
+                self.mask.set(2, &mut c.t_k_ns, t0);
+                self.mask.set(3, &mut c.t_next_ns, t1);
+                self.mask.set(4, &mut c.update_index, self.index);
+                self.mask.set(5, &mut c.header.seq, self.seq);
             }
             Msg::Control(o) => {
-                self.set(0, &mut o.v, f0);
-                self.set(1, &mut o.w, f1);
-                self.set(2, &mut o.lyapunov, f2);
-                self.set(3, &mut o.lyapunov_rate, f3);
-                self.set(4, &mut o.phase, c0);
-                self.set(5, &mut o.stopped, c1);
-                self.set(6, &mut o.has_switch, c2);
-                self.set(7, &mut o.switch_time_ns, t0);
-                self.set(8, &mut o.reference_epoch_ns, t1);
-                self.set(9, &mut o.update_index, self.index);
+                self.mask.set(0, &mut o.v, f0);
+                self.mask.set(1, &mut o.w, f1);
+                self.mask.set(2, &mut o.lyapunov, f2);
+                self.mask.set(3, &mut o.lyapunov_rate, f3);
+                self.mask.set(4, &mut o.phase, c0);
+                self.mask.set(5, &mut o.stopped, c1);
+                self.mask.set(6, &mut o.has_switch, c2);
+                self.mask.set(7, &mut o.switch_time_ns, t0);
+                self.mask.set(8, &mut o.reference_epoch_ns, t1);
+                self.mask.set(9, &mut o.update_index, self.index);
             }
             Msg::Prediction(p) => {
-                self.set(0, &mut p.reason, c0);
-                self.set(1, &mut p.t_k_ns, t0);
-                self.set(2, &mut p.t_next_ns, t1);
-                self.set(3, &mut p.update_index, self.index);
+                self.mask.set(0, &mut p.reason, c0);
+                self.mask.set(1, &mut p.t_k_ns, t0);
+                self.mask.set(2, &mut p.t_next_ns, t1);
+                self.mask.set(3, &mut p.update_index, self.index);
             }
             Msg::Truth(h, s) => {
-                self.set(0, &mut h.interval_index, self.index);
-                self.set(1, &mut h.interval_start_ns, t0);
-                self.set(2, &mut h.interval_end_ns, t1);
-                self.set(3, &mut h.is_final, c0);
-                if self.on(4) {
+                self.mask.set(0, &mut h.interval_index, self.index);
+                self.mask.set(1, &mut h.interval_start_ns, t0);
+                self.mask.set(2, &mut h.interval_end_ns, t1);
+                self.mask.set(3, &mut h.is_final, c0);
+                if self.mask.on(4) {
                     *s = self.samples.clone();
                 }
-                if self.on(5) && !s.is_empty() {
+                if self.mask.on(5) && !s.is_empty() {
                     let i = (t2.unsigned_abs() as usize) % s.len();
                     s[i] = PoseSampleWire {
-                        t_ns: if self.on(6) { t2 } else { s[i].t_ns },
+                        t_ns: if self.mask.on(6) { t2 } else { s[i].t_ns },
                         x: f0,
                         y: f1,
                         theta: f2,
@@ -460,7 +421,7 @@ proptest! {
         order in proptest::collection::vec(0..TOPICS, 0..200),
         injections in proptest::collection::vec(proptest::collection::vec(corruption(), 0..3), 1..16),
     ) {
-        let run = valid_run(spec(PRESETS[p], TRIGGERS[t]));
+        let run = valid_run(preset_run(PRESETS[p], Some(TRIGGERS[t])));
         let horizon = run.spec.trigger.horizon;
         let mut fuzzed = monitor(&run);
         let mut clean = monitor(&run);
@@ -506,7 +467,7 @@ proptest! {
         t in 0..TRIGGERS.len(),
         steps in proptest::collection::vec(step(), 0..120),
     ) {
-        let run = valid_run(spec(PRESETS[p], TRIGGERS[t]));
+        let run = valid_run(preset_run(PRESETS[p], Some(TRIGGERS[t])));
         let mut fuzzed = monitor(&run);
         let mut clean = monitor(&run);
         let mut fed = [0usize; TOPICS];

@@ -7,27 +7,25 @@ use ipc_types::messages::{Command, Header};
 use ipc_types::Refusal;
 use proptest::prelude::*;
 
-use super::{corruption, non_finite, Corruption};
+use super::{
+    corruption, mask, preset_run, short_run, wild_f64, wild_index, wild_time, Corruption, Mask, HORIZON,
+    PRESETS,
+};
 use stc_core::{Nanos, RunSpec, Scenario};
 use stc_runtime::ClockMode;
 use stc_tasks::plant::{PlantLogic, PlantStep};
 
-const HORIZON_S: f64 = 6.0;
-const HORIZON: Nanos = 6_000_000_000;
-
 /// The paper presets (ideal plant) and the realistic P3-DX scenario, cut to a short run.
 fn spec(i: usize) -> RunSpec {
-    let mut s = match i {
-        0 => stc_core::preset("paper-reach").unwrap(),
-        1 => stc_core::preset("paper-track").unwrap(),
-        2 => stc_core::preset("paper-experiment").unwrap(),
-        _ => Scenario::from_toml(include_str!("../../../scenarios/p3dx-experiment.toml")).unwrap(),
-    };
-    s.horizon_s = HORIZON_S;
-    s.compile().unwrap()
+    match PRESETS.get(i) {
+        Some(preset) => preset_run(preset, None),
+        None => {
+            short_run(Scenario::from_toml(include_str!("../../../scenarios/p3dx-experiment.toml")).unwrap())
+        }
+    }
 }
 
-const SPECS: usize = 4;
+const SPECS: usize = PRESETS.len() + 1;
 
 fn command(k: u64, t_k: Nanos, t_next: Nanos, v: f64, w: f64) -> Command {
     Command {
@@ -62,39 +60,10 @@ fn schedule() -> impl Strategy<Value = Vec<(Nanos, f64, f64)>> {
     })
 }
 
-fn wild_f64() -> impl Strategy<Value = f64> {
-    prop_oneof![
-        non_finite(),
-        Just(f64::MAX),
-        Just(f64::MIN),
-        Just(0.0),
-        Just(-0.0),
-        Just(1e300),
-        -3.0..3.0f64,
-        any::<f64>(),
-    ]
-}
-
-fn wild_time() -> impl Strategy<Value = Nanos> {
-    prop_oneof![
-        Just(i64::MIN),
-        Just(i64::MAX),
-        Just(-1i64),
-        Just(0i64),
-        Just(HORIZON),
-        0..7_000_000_000i64,
-        any::<i64>(),
-    ]
-}
-
-fn wild_index() -> impl Strategy<Value = u64> {
-    prop_oneof![0..8u64, Just(u64::MAX), any::<u64>()]
-}
-
 /// Arbitrary values for the fields of a command selected by `mask`.
 #[derive(Clone, Debug)]
 struct Mutation {
-    mask: u8,
+    mask: Mask,
     index: u64,
     v: f64,
     w: f64,
@@ -104,12 +73,12 @@ struct Mutation {
 
 fn mutation() -> impl Strategy<Value = Mutation> {
     (
-        any::<u8>(),
-        wild_index(),
-        wild_f64(),
-        wild_f64(),
-        wild_time(),
-        wild_time(),
+        mask(),
+        wild_index(0..8),
+        wild_f64(-3.0..3.0),
+        wild_f64(-3.0..3.0),
+        wild_time(Just(HORIZON)),
+        wild_time(Just(HORIZON)),
     )
         .prop_map(|(mask, index, v, w, t_k, t_next)| Mutation {
             mask,
@@ -124,22 +93,11 @@ fn mutation() -> impl Strategy<Value = Mutation> {
 impl Mutation {
     fn apply(&self, c: &Command) -> Command {
         let mut c = *c;
-        let on = |bit: u8| self.mask & (1 << bit) != 0;
-        if on(0) {
-            c.update_index = self.index;
-        }
-        if on(1) {
-            c.v = self.v;
-        }
-        if on(2) {
-            c.w = self.w;
-        }
-        if on(3) {
-            c.t_k_ns = self.t_k;
-        }
-        if on(4) {
-            c.t_next_ns = self.t_next;
-        }
+        self.mask.set(0, &mut c.update_index, self.index);
+        self.mask.set(1, &mut c.v, self.v);
+        self.mask.set(2, &mut c.w, self.w);
+        self.mask.set(3, &mut c.t_k_ns, self.t_k);
+        self.mask.set(4, &mut c.t_next_ns, self.t_next);
         c
     }
 }
@@ -282,7 +240,7 @@ proptest! {
         s in 0..SPECS,
         schedule in schedule(),
         events in proptest::collection::vec(
-            (prop_oneof![Just(None), mutation().prop_map(Some)], any::<bool>(), 0..2_000_000_000i64, wild_time()),
+            (prop_oneof![Just(None), mutation().prop_map(Some)], any::<bool>(), 0..2_000_000_000i64, wild_time(Just(HORIZON))),
             0..30,
         ),
     ) {

@@ -7,19 +7,11 @@ use ipc_types::messages::{Command, ControlOutput, Header, Measurement, Predictio
 use ipc_types::Refusal;
 use proptest::prelude::*;
 
-use super::non_finite;
+use super::{mask, non_finite, preset_run, wild_code, wild_f64, wild_index, wild_time, Mask, PRESETS};
 use stc_core::plant::IdealPlant;
 use stc_core::{Nanos, Pose, RunSpec, Supervisor, Velocity};
 use stc_tasks::scheduler::SchedulerLogic;
 
-/// A short run of a preset under a rule, so that a case costs little.
-fn spec(preset: &str, trigger: &str) -> RunSpec {
-    let mut s = stc_core::preset(preset).unwrap().with_trigger(trigger).unwrap();
-    s.horizon_s = 6.0;
-    s.compile().unwrap()
-}
-
-const PRESETS: [&str; 3] = ["paper-reach", "paper-track", "paper-experiment"];
 const TRIGGERS: [&str; 4] = ["lyapunov", "periodic:0.5", "error:0.25", "lyapunov:0.5"];
 
 /// One message into the scheduler.
@@ -130,46 +122,20 @@ fn clean_run(spec: &RunSpec, plan_late: bool) -> Vec<(Input, Output)> {
     out
 }
 
-/// Any float, with the troublesome ones often.
-fn wild_f64() -> impl Strategy<Value = f64> {
-    prop_oneof![
-        non_finite(),
-        Just(f64::MAX),
-        Just(f64::MIN),
-        Just(f64::MIN_POSITIVE),
-        Just(0.0),
-        Just(-0.0),
-        Just(1e300),
-        Just(-1e300),
-        -30.0..30.0f64,
-        any::<f64>(),
-    ]
-}
-
-/// Any instant, with the run's own instants and the extremes often.
-fn wild_time() -> impl Strategy<Value = Nanos> {
-    prop_oneof![
-        Just(i64::MIN),
-        Just(i64::MAX),
-        Just(-1i64),
-        Just(0i64),
-        (0..13i64).prop_map(|k| k * 500_000_000),
-        0..7_000_000_000i64,
-        any::<i64>(),
-    ]
-}
-
-fn wild_index() -> impl Strategy<Value = u64> {
-    prop_oneof![0..6u64, Just(u64::MAX), any::<u64>()]
-}
-
-fn wild_code() -> impl Strategy<Value = u8> {
-    prop_oneof![0..3u8, any::<u8>()]
+/// The instants of the scheduler's periodic grids (and the horizon) in the fuzzed runs.
+fn grid_instant() -> impl Strategy<Value = Nanos> {
+    (0..13i64).prop_map(|k| k * 500_000_000)
 }
 
 fn wild_measurement() -> impl Strategy<Value = Measurement> {
-    (wild_time(), wild_f64(), wild_f64(), wild_f64(), wild_index()).prop_map(|(t, x, y, theta, k)| {
-        Measurement {
+    (
+        wild_time(grid_instant()),
+        wild_f64(-30.0..30.0),
+        wild_f64(-30.0..30.0),
+        wild_f64(-30.0..30.0),
+        wild_index(0..6),
+    )
+        .prop_map(|(t, x, y, theta, k)| Measurement {
             header: Header::at(t),
             sample_time_ns: t,
             x,
@@ -177,16 +143,23 @@ fn wild_measurement() -> impl Strategy<Value = Measurement> {
             theta,
             update_index: k,
             ..Default::default()
-        }
-    })
+        })
 }
 
 fn wild_control() -> impl Strategy<Value = ControlOutput> {
     (
-        wild_index(),
-        [wild_f64(), wild_f64(), wild_f64(), wild_f64()],
-        [wild_code(), wild_code(), wild_code()],
-        prop_oneof![Just((0i64, 0i64)), (wild_time(), wild_time())],
+        wild_index(0..6),
+        [
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+        ],
+        [wild_code(0..3), wild_code(0..3), wild_code(0..3)],
+        prop_oneof![
+            Just((0i64, 0i64)),
+            (wild_time(grid_instant()), wild_time(grid_instant()))
+        ],
     )
         .prop_map(
             |(k, [v, w, lyapunov, lyapunov_rate], [phase, stopped, has_switch], (st, ep))| ControlOutput {
@@ -208,7 +181,7 @@ fn wild_control() -> impl Strategy<Value = ControlOutput> {
 /// Arbitrary values for some fields of a message (the bits of `mask` say which).
 #[derive(Clone, Debug)]
 struct Mutation {
-    mask: u16,
+    mask: Mask,
     floats: [f64; 4],
     times: [Nanos; 2],
     index: u64,
@@ -217,11 +190,16 @@ struct Mutation {
 
 fn mutation() -> impl Strategy<Value = Mutation> {
     (
-        any::<u16>(),
-        [wild_f64(), wild_f64(), wild_f64(), wild_f64()],
-        [wild_time(), wild_time()],
-        wild_index(),
-        [wild_code(), wild_code(), wild_code()],
+        mask(),
+        [
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+        ],
+        [wild_time(grid_instant()), wild_time(grid_instant())],
+        wild_index(0..6),
+        [wild_code(0..3), wild_code(0..3), wild_code(0..3)],
     )
         .prop_map(|(mask, floats, times, index, codes)| Mutation {
             mask,
@@ -233,52 +211,34 @@ fn mutation() -> impl Strategy<Value = Mutation> {
 }
 
 impl Mutation {
-    fn on(&self, bit: u16) -> bool {
-        self.mask & (1 << bit) != 0
-    }
-
     /// `input` with the selected fields replaced.
     fn apply(&self, input: &Input) -> Input {
         match *input {
-            Input::Plan(v) => Input::Plan(if self.on(0) { self.index } else { v }),
+            Input::Plan(mut v) => {
+                self.mask.set(0, &mut v, self.index);
+                Input::Plan(v)
+            }
             Input::Measurement(mut m) => {
-                let f = self.floats;
-                for (bit, field) in [(0, &mut m.x), (1, &mut m.y), (2, &mut m.theta)] {
-                    if self.on(bit) {
-                        *field = f[bit as usize];
-                    }
-                }
-                if self.on(3) {
-                    m.sample_time_ns = self.times[0];
-                }
-                if self.on(4) {
-                    m.update_index = self.index;
-                }
+                let (mask, [f0, f1, f2, _]) = (self.mask, self.floats);
+                mask.set(0, &mut m.x, f0);
+                mask.set(1, &mut m.y, f1);
+                mask.set(2, &mut m.theta, f2);
+                mask.set(3, &mut m.sample_time_ns, self.times[0]);
+                mask.set(4, &mut m.update_index, self.index);
                 Input::Measurement(m)
             }
             Input::Control(mut o) => {
-                let f = self.floats;
-                let floats = [&mut o.v, &mut o.w, &mut o.lyapunov, &mut o.lyapunov_rate];
-                for (bit, field) in floats.into_iter().enumerate() {
-                    if self.on(bit as u16) {
-                        *field = f[bit];
-                    }
-                }
-                let codes = [&mut o.phase, &mut o.stopped, &mut o.has_switch];
-                for (i, field) in codes.into_iter().enumerate() {
-                    if self.on(4 + i as u16) {
-                        *field = self.codes[i];
-                    }
-                }
-                if self.on(7) {
-                    o.switch_time_ns = self.times[0];
-                }
-                if self.on(8) {
-                    o.reference_epoch_ns = self.times[1];
-                }
-                if self.on(9) {
-                    o.update_index = self.index;
-                }
+                let (mask, [f0, f1, f2, f3], [c0, c1, c2]) = (self.mask, self.floats, self.codes);
+                mask.set(0, &mut o.v, f0);
+                mask.set(1, &mut o.w, f1);
+                mask.set(2, &mut o.lyapunov, f2);
+                mask.set(3, &mut o.lyapunov_rate, f3);
+                mask.set(4, &mut o.phase, c0);
+                mask.set(5, &mut o.stopped, c1);
+                mask.set(6, &mut o.has_switch, c2);
+                mask.set(7, &mut o.switch_time_ns, self.times[0]);
+                mask.set(8, &mut o.reference_epoch_ns, self.times[1]);
+                mask.set(9, &mut o.update_index, self.index);
                 Input::Control(o)
             }
         }
@@ -473,7 +433,7 @@ proptest! {
         plan_late in any::<bool>(),
         steps in proptest::collection::vec(step(), 0..60),
     ) {
-        let spec = spec(PRESETS[p], TRIGGERS[t]);
+        let spec = preset_run(PRESETS[p], Some(TRIGGERS[t]));
         let mut valid = clean_run(&spec, plan_late).into_iter().map(|(input, _)| input).peekable();
         let mut fuzzed = SchedulerLogic::new(spec.clone());
         let mut clean = SchedulerLogic::new(spec.clone());
@@ -512,7 +472,7 @@ proptest! {
         plan_late in any::<bool>(),
         injections in proptest::collection::vec(proptest::collection::vec(corruption(), 0..4), 1..16),
     ) {
-        let spec = spec(PRESETS[p], TRIGGERS[t]);
+        let spec = preset_run(PRESETS[p], Some(TRIGGERS[t]));
         let run = clean_run(&spec, plan_late);
         let mut fuzzed = SchedulerLogic::new(spec.clone());
         let mut expecting = Expecting::new(spec.trigger.horizon);

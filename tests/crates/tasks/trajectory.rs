@@ -7,49 +7,24 @@ use ipc_types::contract::plan_from_wire;
 use ipc_types::convert::plan_to_wire;
 use ipc_types::messages::{Header, PlanHeader, PlanSegmentWire};
 use proptest::prelude::*;
+
+use super::{wild_f64, wild_time};
 use stc_core::plan::Segment;
 use stc_core::{Plan, Pose, Velocity};
 use stc_tasks::trajectory::TrajectoryLogic;
 
-fn non_finite() -> impl Strategy<Value = f64> {
-    prop_oneof![Just(f64::NAN), Just(f64::INFINITY), Just(f64::NEG_INFINITY)]
-}
-
-fn wild_f64() -> impl Strategy<Value = f64> {
-    prop_oneof![
-        non_finite(),
-        Just(f64::MAX),
-        Just(f64::MIN),
-        Just(f64::MIN_POSITIVE),
-        Just(0.0),
-        Just(-0.0),
-        Just(1e300),
-        Just(-1e300),
-        Just(1e9),
-        -5.0..5.0f64,
-        any::<f64>(),
-    ]
-}
-
+/// A duration: the halves of `i64::MAX` whose sum overflows, the shortest, and any plausible.
 fn wild_duration() -> impl Strategy<Value = i64> {
-    prop_oneof![
-        Just(i64::MIN),
-        Just(i64::MAX),
+    wild_time(prop_oneof![
         Just(i64::MAX / 2 + 1),
-        Just(-1i64),
-        Just(0i64),
         Just(1i64),
-        1..100_000_000_000i64,
-        any::<i64>(),
-    ]
+        1..100_000_000_000i64
+    ])
 }
 
 fn wild_segment() -> impl Strategy<Value = PlanSegmentWire> {
-    (wild_duration(), wild_f64(), wild_f64()).prop_map(|(duration_ns, v, w)| PlanSegmentWire {
-        duration_ns,
-        v,
-        w,
-    })
+    (wild_duration(), wild_f64(-5.0..5.0), wild_f64(-5.0..5.0))
+        .prop_map(|(duration_ns, v, w)| PlanSegmentWire { duration_ns, v, w })
 }
 
 fn wild_header() -> impl Strategy<Value = PlanHeader> {
@@ -57,7 +32,7 @@ fn wild_header() -> impl Strategy<Value = PlanHeader> {
         any::<i64>(),
         any::<u64>(),
         any::<u64>(),
-        [wild_f64(), wild_f64(), wild_f64()],
+        [wild_f64(-5.0..5.0), wild_f64(-5.0..5.0), wild_f64(-5.0..5.0)],
         prop_oneof![0..8u32, any::<u32>()],
     )
         .prop_map(|(t_ns, seq, version, [x, y, theta], segment_count)| PlanHeader {
@@ -144,7 +119,7 @@ proptest! {
     /// an accepted one bumps the version and its message decodes to it.
     #[test]
     fn revisions_are_validated_and_refusals_change_nothing(
-        plans in proptest::collection::vec(([wild_f64(), wild_f64(), wild_f64()], segments()), 1..8),
+        plans in proptest::collection::vec(([wild_f64(-5.0..5.0), wild_f64(-5.0..5.0), wild_f64(-5.0..5.0)], segments()), 1..8),
     ) {
         let first = stc_core::preset("paper-experiment").unwrap().compile().unwrap().plan;
         let mut g = TrajectoryLogic::new(first.clone());
