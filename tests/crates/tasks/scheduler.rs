@@ -9,7 +9,8 @@ use proptest::prelude::*;
 
 use super::{mask, non_finite, preset_run, wild_code, wild_f64, wild_index, wild_time, Mask, PRESETS};
 use stc_core::plant::IdealPlant;
-use stc_core::{Nanos, Pose, RunSpec, Supervisor, Velocity};
+use stc_core::{Nanos, RunSpec, Velocity};
+use stc_tasks::controller::ControllerLogic;
 use stc_tasks::scheduler::SchedulerLogic;
 
 const TRIGGERS: [&str; 4] = ["lyapunov", "periodic:0.5", "error:0.25", "lyapunov:0.5"];
@@ -52,7 +53,8 @@ fn apply(s: &mut SchedulerLogic, spec: &RunSpec, input: &Input) -> Output {
 fn clean_run(spec: &RunSpec, plan_late: bool) -> Vec<(Input, Output)> {
     let mut s = SchedulerLogic::new(spec.clone());
     let mut plant = IdealPlant::new(spec.start);
-    let mut sup = Supervisor::new(spec.controller);
+    let mut controller = ControllerLogic::new(spec);
+    controller.on_plan(spec.plan.clone()).unwrap();
     let mut out = Vec::new();
     let step = |s: &mut SchedulerLogic, input: Input, out: &mut Vec<(Input, Output)>| {
         let o = apply(s, spec, &input);
@@ -85,24 +87,10 @@ fn clean_run(spec: &RunSpec, plan_late: bool) -> Vec<(Input, Output)> {
             };
         }
         let wake = wake.expect("a wake-up once the plan is known");
-        let d = sup.decide(
-            wake.sample_time_ns,
-            Pose::new(wake.x, wake.y, wake.theta),
-            &spec.plan,
-        );
-        let o = ControlOutput {
-            header: Header::at(wake.sample_time_ns),
-            update_index: k,
-            v: d.u.v,
-            w: d.u.w,
-            lyapunov: d.lyapunov,
-            lyapunov_rate: d.lyapunov_rate,
-            phase: d.phase.code(),
-            stopped: d.stopped as u8,
-            has_switch: d.switch_time.is_some() as u8,
-            switch_time_ns: d.switch_time.unwrap_or(0),
-            reference_epoch_ns: d.context.reference_epoch,
-        };
+        let o = controller
+            .on_wake(&wake)
+            .expect("the controller answers a valid wake-up")
+            .expect("the controller has the plan");
         let cmd = match step(&mut s, Input::Control(o), &mut out) {
             Output::Control(Ok((_, cmd))) => cmd,
             other => panic!("{other:?}"),
