@@ -429,13 +429,12 @@ fn decreasing_log_times_are_clamped_per_channel() {
     assert_eq!(times, vec![100, 50, 200, 150]);
 }
 
-#[test]
-fn reader_returns_each_topic_in_log_time_order() {
-    // A file from another writer, with log times out of order.
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("unordered.mcap");
-    let mut writer =
-        mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
+/// An MCAP file from another writer than the trace's, with the trace's ground-truth channel:
+/// `write` adds the messages (given the writer and that channel's id), then the file is
+/// finished.
+fn foreign_file(path: &Path, write: impl FnOnce(&mut mcap::Writer<std::io::BufWriter<std::fs::File>>, u16)) {
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut writer = mcap::Writer::new(file).unwrap();
     let schema = writer
         .add_schema(
             "stc.GroundTruth",
@@ -446,33 +445,47 @@ fn reader_returns_each_topic_in_log_time_order() {
     let channel = writer
         .add_channel(schema, TOPIC_GROUND_TRUTH, "json", &Default::default())
         .unwrap();
-    let other = writer
-        .add_channel(0, "/something/else", "cbor", &Default::default())
-        .unwrap();
-    for (seq, t) in [30u64, 10, 20, 10].into_iter().enumerate() {
-        let record = PoseSampleWire {
-            t_ns: t as i64,
-            x: seq as f64,
-            y: 0.0,
-            theta: 0.0,
-        };
-        let header = mcap::records::MessageHeader {
-            channel_id: channel,
-            sequence: seq as u32,
-            log_time: t,
-            publish_time: t,
-        };
-        writer
-            .write_to_known_channel(&header, &serde_json::to_vec(&record).unwrap())
-            .unwrap();
-        let header = mcap::records::MessageHeader {
-            channel_id: other,
-            ..header
-        };
-        writer.write_to_known_channel(&header, b"\x00\x01").unwrap();
-    }
+    write(&mut writer, channel);
     writer.finish().unwrap();
-    drop(writer);
+}
+
+/// The header of a message logged and published at `t`.
+fn message_header(channel_id: u16, sequence: u32, t: u64) -> mcap::records::MessageHeader {
+    mcap::records::MessageHeader {
+        channel_id,
+        sequence,
+        log_time: t,
+        publish_time: t,
+    }
+}
+
+#[test]
+fn reader_returns_each_topic_in_log_time_order() {
+    // A file from another writer, with log times out of order.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("unordered.mcap");
+    foreign_file(&path, |writer, channel| {
+        let other = writer
+            .add_channel(0, "/something/else", "cbor", &Default::default())
+            .unwrap();
+        for (seq, t) in [30u64, 10, 20, 10].into_iter().enumerate() {
+            let record = PoseSampleWire {
+                t_ns: t as i64,
+                x: seq as f64,
+                y: 0.0,
+                theta: 0.0,
+            };
+            writer
+                .write_to_known_channel(
+                    &message_header(channel, seq as u32, t),
+                    &serde_json::to_vec(&record).unwrap(),
+                )
+                .unwrap();
+            writer
+                .write_to_known_channel(&message_header(other, seq as u32, t), b"\x00\x01")
+                .unwrap();
+        }
+    });
     let trace = read_trace(&path).unwrap();
     let order: Vec<(i64, f64)> = trace
         .robot(0)
@@ -488,29 +501,14 @@ fn reader_returns_each_topic_in_log_time_order() {
 fn a_message_that_is_not_its_record_is_an_error() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("bad.mcap");
-    let mut writer =
-        mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
-    let schema = writer
-        .add_schema(
-            "stc.GroundTruth",
-            "jsonschema",
-            Topic::GroundTruth.schema().as_bytes(),
-        )
-        .unwrap();
-    let channel = writer
-        .add_channel(schema, TOPIC_GROUND_TRUTH, "json", &Default::default())
-        .unwrap();
-    let header = mcap::records::MessageHeader {
-        channel_id: channel,
-        sequence: 7,
-        log_time: 5,
-        publish_time: 5,
-    };
-    writer
-        .write_to_known_channel(&header, br#"{"t_ns": 1, "x": null, "y": 0, "theta": 0}"#)
-        .unwrap();
-    writer.finish().unwrap();
-    drop(writer);
+    foreign_file(&path, |writer, channel| {
+        writer
+            .write_to_known_channel(
+                &message_header(channel, 7, 5),
+                br#"{"t_ns": 1, "x": null, "y": 0, "theta": 0}"#,
+            )
+            .unwrap();
+    });
     let err = read_trace(&path).unwrap_err();
     assert!(
         matches!(
@@ -530,17 +528,28 @@ fn a_message_that_is_not_its_record_is_an_error() {
     );
 }
 
+/// Writes the ground-truth samples `samples` ([`ground_truth`]), each logged at its instant.
+fn write_ground_truth(writer: &mut TraceWriter, samples: impl IntoIterator<Item = u64>) {
+    for i in samples {
+        writer
+            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
+            .unwrap();
+    }
+}
+
+/// What a reader sees of the file at `path` now (copied to `snapshot`, then read).
+fn read_snapshot(path: &Path, snapshot: &Path) -> Trace {
+    std::fs::copy(path, snapshot).unwrap();
+    read_trace(snapshot).unwrap()
+}
+
 #[test]
 fn a_dropped_writer_still_finishes_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("dropped.mcap");
     let mut writer = TraceWriter::create_with_options(&path, options_without_age()).unwrap();
     writer.write(&Record::Run(run_info()), 0).unwrap();
-    for i in 0..500 {
-        writer
-            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
-            .unwrap();
-    }
+    write_ground_truth(&mut writer, 0..500);
     drop(writer);
     let trace = read_trace(&path).unwrap();
     assert!(!trace.truncated);
@@ -556,20 +565,14 @@ fn a_live_writers_file_holds_every_completed_chunk() {
     let path = dir.path().join("live.mcap");
     let snapshot = dir.path().join("snapshot.mcap");
     let mut writer = TraceWriter::create_with_options(&path, options_without_age()).unwrap();
-    std::fs::copy(&path, &snapshot).unwrap();
-    let trace = read_trace(&snapshot).unwrap(); // the magic and header are on disk at once
+    let trace = read_snapshot(&path, &snapshot); // the magic and header are on disk at once
     assert!(trace.truncated);
     assert!(trace.message_counts.is_empty());
 
     writer.write(&Record::Run(run_info()), 0).unwrap(); // closes its chunk at once
     writer.write(&Record::Plan(plan()), 0).unwrap(); // so does a plan
-    for i in 0..100 {
-        writer
-            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
-            .unwrap();
-    }
-    std::fs::copy(&path, &snapshot).unwrap();
-    let trace = read_trace(&snapshot).unwrap();
+    write_ground_truth(&mut writer, 0..100);
+    let trace = read_snapshot(&path, &snapshot);
     assert!(trace.truncated);
     assert!(trace.truncation.is_some());
     assert_eq!(trace.run, Some(run_info()));
@@ -577,13 +580,8 @@ fn a_live_writers_file_holds_every_completed_chunk() {
     assert!(trace.robot(0).ground_truth.is_empty());
 
     writer.flush().unwrap();
-    for i in 100..150 {
-        writer
-            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
-            .unwrap();
-    }
-    std::fs::copy(&path, &snapshot).unwrap();
-    let trace = read_trace(&snapshot).unwrap();
+    write_ground_truth(&mut writer, 100..150);
+    let trace = read_snapshot(&path, &snapshot);
     assert!(trace.truncated);
     assert_eq!(
         trace.robot(0).ground_truth,
@@ -609,12 +607,9 @@ fn full_chunks_are_flushed_as_they_complete() {
     let mut writer = TraceWriter::create_with_options(&path, options).unwrap();
     let mut last = 0;
     for i in 0..5000 {
-        writer
-            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
-            .unwrap();
+        write_ground_truth(&mut writer, [i]);
         if i % 250 == 249 {
-            std::fs::copy(&path, &snapshot).unwrap();
-            let trace = read_trace(&snapshot).unwrap();
+            let trace = read_snapshot(&path, &snapshot);
             let read = trace.robot(0).ground_truth.len() as u64;
             assert!(trace.truncated);
             assert!(read >= last && read <= i + 1);
@@ -655,9 +650,7 @@ fn four_chunk_trace(dir: &Path) -> (PathBuf, Vec<mcap::records::ChunkIndex>) {
     let mut writer = TraceWriter::create_with_options(&path, options_without_age()).unwrap();
     writer.write(&Record::Run(run_info()), 0).unwrap();
     for i in 0..500 {
-        writer
-            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
-            .unwrap();
+        write_ground_truth(&mut writer, [i]);
         if i == 199 || i == 399 {
             writer.flush().unwrap();
         }
@@ -823,17 +816,9 @@ fn sigkill_child() {
     };
     let mut writer = TraceWriter::create_with_options(path, options_without_age()).unwrap();
     writer.write(&Record::Run(run_info()), 0).unwrap();
-    for i in 0..1000 {
-        writer
-            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
-            .unwrap();
-    }
+    write_ground_truth(&mut writer, 0..1000);
     writer.flush().unwrap();
-    for i in 1000..1300 {
-        writer
-            .write(&Record::GroundTruth(ground_truth(i)), ground_truth(i).t_ns)
-            .unwrap();
-    }
+    write_ground_truth(&mut writer, 1000..1300);
     let mut out = std::io::stdout();
     writeln!(out, "{CHILD_READY}").unwrap();
     out.flush().unwrap();
