@@ -7,6 +7,7 @@ mod plant;
 mod scheduler;
 mod trajectory;
 
+use ipc_types::messages::{ControlOutput, Measurement};
 use proptest::prelude::*;
 use stc_core::{Nanos, RunSpec, Scenario};
 
@@ -99,6 +100,41 @@ impl Mask {
 
 fn mask() -> impl Strategy<Value = Mask> {
     any::<u16>().prop_map(Mask)
+}
+
+/// `m` with the fields `mask` selects (bits 0-4: x, y, θ, sample instant, update index)
+/// replaced by `pose`, `t` and `index`.
+fn mutate_measurement(m: &mut Measurement, mask: Mask, pose: [f64; 3], t: Nanos, index: u64) {
+    let [x, y, theta] = pose;
+    mask.set(0, &mut m.x, x);
+    mask.set(1, &mut m.y, y);
+    mask.set(2, &mut m.theta, theta);
+    mask.set(3, &mut m.sample_time_ns, t);
+    mask.set(4, &mut m.update_index, index);
+}
+
+/// `o` with the fields `mask` selects (bits 0-9: v, w, V, V̇ from `floats`; phase, stopped,
+/// has_switch from `codes`; switch instant and reference epoch from `times`; update index)
+/// replaced.
+fn mutate_control(
+    o: &mut ControlOutput,
+    mask: Mask,
+    floats: [f64; 4],
+    codes: [u8; 3],
+    times: [Nanos; 2],
+    index: u64,
+) {
+    let ([v, w, lyapunov, lyapunov_rate], [phase, stopped, has_switch]) = (floats, codes);
+    mask.set(0, &mut o.v, v);
+    mask.set(1, &mut o.w, w);
+    mask.set(2, &mut o.lyapunov, lyapunov);
+    mask.set(3, &mut o.lyapunov_rate, lyapunov_rate);
+    mask.set(4, &mut o.phase, phase);
+    mask.set(5, &mut o.stopped, stopped);
+    mask.set(6, &mut o.has_switch, has_switch);
+    mask.set(7, &mut o.switch_time_ns, times[0]);
+    mask.set(8, &mut o.reference_epoch_ns, times[1]);
+    mask.set(9, &mut o.update_index, index);
 }
 
 /// A corruption of the next message a logic expects: which field (`which`), a non-finite

@@ -12,7 +12,8 @@ use ipc_types::Refusal;
 use proptest::prelude::*;
 
 use super::{
-    mask, non_finite, preset_run, wild_code, wild_f64, wild_index, wild_time, Mask, HORIZON, PRESETS,
+    mask, mutate_control, mutate_measurement, non_finite, preset_run, wild_code, wild_f64, wild_index,
+    wild_time, Mask, HORIZON, PRESETS,
 };
 use stc_core::{Nanos, Phase, RunReport, RunSpec, Velocity};
 use stc_tasks::monitor::{MonitorLogic, PublisherCounts};
@@ -221,60 +222,53 @@ fn mutation() -> impl Strategy<Value = Mutation> {
 }
 
 impl Mutation {
+    fn on(&self, bit: u16) -> bool {
+        self.mask.on(bit)
+    }
+
+    fn set<T>(&self, bit: u16, field: &mut T, value: T) {
+        self.mask.set(bit, field, value)
+    }
+
     /// `msg` with the selected fields replaced.
     fn apply(&self, msg: &Msg) -> Msg {
-        let [f0, f1, f2, f3] = self.floats;
+        let [f0, f1, f2, _] = self.floats;
         let [t0, t1, t2] = self.times;
-        let [c0, c1, c2] = self.codes;
+        let c0 = self.codes[0];
         let mut msg = msg.clone();
         match &mut msg {
             Msg::Plan => {}
             Msg::Measurement(m) => {
-                self.mask.set(0, &mut m.x, f0);
-                self.mask.set(1, &mut m.y, f1);
-                self.mask.set(2, &mut m.theta, f2);
-                self.mask.set(3, &mut m.sample_time_ns, t0);
-                self.mask.set(4, &mut m.update_index, self.index);
-                self.mask.set(5, &mut m.header.seq, self.seq);
+                mutate_measurement(m, self.mask, [f0, f1, f2], t0, self.index);
+                self.set(5, &mut m.header.seq, self.seq);
             }
             Msg::Command(c) => {
-                self.mask.set(0, &mut c.v, f0);
-                self.mask.set(1, &mut c.w, f1);
-                self.mask.set(2, &mut c.t_k_ns, t0);
-                self.mask.set(3, &mut c.t_next_ns, t1);
-                self.mask.set(4, &mut c.update_index, self.index);
-                self.mask.set(5, &mut c.header.seq, self.seq);
+                self.set(0, &mut c.v, f0);
+                self.set(1, &mut c.w, f1);
+                self.set(2, &mut c.t_k_ns, t0);
+                self.set(3, &mut c.t_next_ns, t1);
+                self.set(4, &mut c.update_index, self.index);
+                self.set(5, &mut c.header.seq, self.seq);
             }
-            Msg::Control(o) => {
-                self.mask.set(0, &mut o.v, f0);
-                self.mask.set(1, &mut o.w, f1);
-                self.mask.set(2, &mut o.lyapunov, f2);
-                self.mask.set(3, &mut o.lyapunov_rate, f3);
-                self.mask.set(4, &mut o.phase, c0);
-                self.mask.set(5, &mut o.stopped, c1);
-                self.mask.set(6, &mut o.has_switch, c2);
-                self.mask.set(7, &mut o.switch_time_ns, t0);
-                self.mask.set(8, &mut o.reference_epoch_ns, t1);
-                self.mask.set(9, &mut o.update_index, self.index);
-            }
+            Msg::Control(o) => mutate_control(o, self.mask, self.floats, self.codes, [t0, t1], self.index),
             Msg::Prediction(p) => {
-                self.mask.set(0, &mut p.reason, c0);
-                self.mask.set(1, &mut p.t_k_ns, t0);
-                self.mask.set(2, &mut p.t_next_ns, t1);
-                self.mask.set(3, &mut p.update_index, self.index);
+                self.set(0, &mut p.reason, c0);
+                self.set(1, &mut p.t_k_ns, t0);
+                self.set(2, &mut p.t_next_ns, t1);
+                self.set(3, &mut p.update_index, self.index);
             }
             Msg::Truth(h, s) => {
-                self.mask.set(0, &mut h.interval_index, self.index);
-                self.mask.set(1, &mut h.interval_start_ns, t0);
-                self.mask.set(2, &mut h.interval_end_ns, t1);
-                self.mask.set(3, &mut h.is_final, c0);
-                if self.mask.on(4) {
+                self.set(0, &mut h.interval_index, self.index);
+                self.set(1, &mut h.interval_start_ns, t0);
+                self.set(2, &mut h.interval_end_ns, t1);
+                self.set(3, &mut h.is_final, c0);
+                if self.on(4) {
                     *s = self.samples.clone();
                 }
-                if self.mask.on(5) && !s.is_empty() {
+                if self.on(5) && !s.is_empty() {
                     let i = (t2.unsigned_abs() as usize) % s.len();
                     s[i] = PoseSampleWire {
-                        t_ns: if self.mask.on(6) { t2 } else { s[i].t_ns },
+                        t_ns: if self.on(6) { t2 } else { s[i].t_ns },
                         x: f0,
                         y: f1,
                         theta: f2,

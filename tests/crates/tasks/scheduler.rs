@@ -7,7 +7,10 @@ use ipc_types::messages::{Command, ControlOutput, Header, Measurement, Predictio
 use ipc_types::Refusal;
 use proptest::prelude::*;
 
-use super::{mask, non_finite, preset_run, wild_code, wild_f64, wild_index, wild_time, Mask, PRESETS};
+use super::{
+    mask, mutate_control, mutate_measurement, non_finite, preset_run, wild_code, wild_f64, wild_index,
+    wild_time, Mask, PRESETS,
+};
 use stc_core::plant::IdealPlant;
 use stc_core::{Nanos, RunSpec, Velocity};
 use stc_tasks::controller::ControllerLogic;
@@ -207,26 +210,12 @@ impl Mutation {
                 Input::Plan(v)
             }
             Input::Measurement(mut m) => {
-                let (mask, [f0, f1, f2, _]) = (self.mask, self.floats);
-                mask.set(0, &mut m.x, f0);
-                mask.set(1, &mut m.y, f1);
-                mask.set(2, &mut m.theta, f2);
-                mask.set(3, &mut m.sample_time_ns, self.times[0]);
-                mask.set(4, &mut m.update_index, self.index);
+                let [x, y, theta, _] = self.floats;
+                mutate_measurement(&mut m, self.mask, [x, y, theta], self.times[0], self.index);
                 Input::Measurement(m)
             }
             Input::Control(mut o) => {
-                let (mask, [f0, f1, f2, f3], [c0, c1, c2]) = (self.mask, self.floats, self.codes);
-                mask.set(0, &mut o.v, f0);
-                mask.set(1, &mut o.w, f1);
-                mask.set(2, &mut o.lyapunov, f2);
-                mask.set(3, &mut o.lyapunov_rate, f3);
-                mask.set(4, &mut o.phase, c0);
-                mask.set(5, &mut o.stopped, c1);
-                mask.set(6, &mut o.has_switch, c2);
-                mask.set(7, &mut o.switch_time_ns, self.times[0]);
-                mask.set(8, &mut o.reference_epoch_ns, self.times[1]);
-                mask.set(9, &mut o.update_index, self.index);
+                mutate_control(&mut o, self.mask, self.floats, self.codes, self.times, self.index);
                 Input::Control(o)
             }
         }
