@@ -1,18 +1,11 @@
 //! `stc channel saturate` through the binary a user runs.
 
-use std::process::Output;
-
-fn stc(args: &[&str]) -> Output {
-    crate::stc().args(args).output().expect("stc runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use crate::{json, output, stderr};
 
 #[test]
 fn saturate_prints_the_measured_figures_and_the_durations_it_used() {
-    let o = stc(&[
+    // The same saturation twice: as JSON, then in the readable form.
+    let saturate = [
         "channel",
         "saturate",
         "--stations",
@@ -21,10 +14,8 @@ fn saturate_prints_the_measured_figures_and_the_durations_it_used() {
         "2",
         "--retry-limit",
         "none",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    ];
+    let v = json(&output(&[&saturate[..], &["--json"]].concat()));
     for key in [
         "throughput_fraction",
         "collision_probability",
@@ -40,16 +31,7 @@ fn saturate_prints_the_measured_figures_and_the_durations_it_used() {
     let p = v["collision_probability"].as_f64().unwrap();
     assert!(p > 0.3 && p < 0.45, "{p}");
     // The readable form names the same figures; the same seed gives the same numbers.
-    let text = stc(&[
-        "channel",
-        "saturate",
-        "--stations",
-        "10",
-        "--seconds",
-        "2",
-        "--retry-limit",
-        "none",
-    ]);
+    let text = output(&saturate);
     assert!(text.status.success());
     let text = String::from_utf8(text.stdout).unwrap();
     assert!(text.contains(&format!("collision_probability {p:.4}")), "{text}");
@@ -87,7 +69,7 @@ fn bad_channel_input_exits_2_naming_the_argument_or_key() {
     for (extra, expect) in cases {
         let mut args = vec!["channel", "saturate"];
         args.extend(extra.iter().copied());
-        let o = stc(&args);
+        let o = output(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
         assert!(stderr(&o).contains(expect), "{args:?}: {}", stderr(&o));
         assert!(o.stdout.is_empty(), "{args:?}: nothing runs");

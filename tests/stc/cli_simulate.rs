@@ -1,18 +1,10 @@
 //! `stc simulate` and `stc presets` through the binary a user runs.
 
+use crate::{output, stderr};
 use std::path::Path;
-use std::process::Output;
-
-fn stc(args: &[&str]) -> Output {
-    crate::stc().args(args).output().expect("stc runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 fn preset_toml(name: &str) -> toml::Table {
-    let o = stc(&["presets", "--show", name]);
+    let o = output(&["presets", "--show", name]);
     assert!(o.status.success(), "{}", stderr(&o));
     String::from_utf8(o.stdout).unwrap().parse().unwrap()
 }
@@ -217,7 +209,7 @@ fn every_invalid_value_gets_its_own_message_and_exit_code_2() {
         let mut t = preset_toml(base);
         set(&mut t, key, value);
         let file = write(dir.path(), &format!("case{i}.toml"), &t);
-        let o = stc(&["simulate", "--scenario", &file]);
+        let o = output(&["simulate", "--scenario", &file]);
         assert_eq!(o.status.code(), Some(2), "{key}: {}", stderr(&o));
         let err = stderr(&o);
         assert!(err.contains(expected), "{key}: expected {expected:?} in {err:?}");
@@ -238,7 +230,7 @@ fn bad_preset_trigger_and_file_exit_2() {
         vec!["presets", "--show", "no-such"],
         vec!["simulate", "--bogus-flag"],
     ] {
-        let o = stc(&args);
+        let o = output(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
         assert!(!stderr(&o).is_empty());
     }
@@ -247,7 +239,7 @@ fn bad_preset_trigger_and_file_exit_2() {
 #[test]
 fn json_report_has_the_documented_fields_and_presets_round_trip() {
     let dir = tempfile::tempdir().unwrap();
-    let direct = stc(&["simulate", "--preset", "paper-reach", "--json"]);
+    let direct = output(&["simulate", "--preset", "paper-reach", "--json"]);
     assert!(direct.status.success());
     let v: serde_json::Value = serde_json::from_slice(&direct.stdout).unwrap();
     for key in [
@@ -266,9 +258,9 @@ fn json_report_has_the_documented_fields_and_presets_round_trip() {
     assert!(v["phases"]["approaching"]["updates"].is_u64());
     assert!(v["phases"]["tracking"].get("d_rms_m").is_some());
     let file = write(dir.path(), "reach.toml", &preset_toml("paper-reach"));
-    let via_file = stc(&["simulate", "--scenario", &file, "--json"]);
+    let via_file = output(&["simulate", "--scenario", &file, "--json"]);
     assert_eq!(direct.stdout, via_file.stdout);
-    let summary = stc(&["simulate", "--preset", "paper-reach"]);
+    let summary = output(&["simulate", "--preset", "paper-reach"]);
     assert!(String::from_utf8_lossy(&summary.stdout).contains("updates         4"));
 }
 
@@ -279,7 +271,7 @@ fn help_explains_every_subcommand() {
         vec!["simulate", "--help"],
         vec!["presets", "--help"],
     ] {
-        let o = stc(&args);
+        let o = output(&args);
         assert!(o.status.success());
         assert!(String::from_utf8_lossy(&o.stdout).contains("Usage"));
     }

@@ -2,19 +2,9 @@
 //! robot, the remote centre's services serving every robot, the medium resolving every
 //! transmission in global time order — against `stc simulate --robots N`, bit for bit.
 
-use crate::stc;
+use crate::{json, stc};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::Output;
-
-fn json(o: &Output) -> Value {
-    assert!(
-        o.status.success(),
-        "stc failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_slice(&o.stdout).expect("JSON on stdout")
-}
 
 /// A preset cut to a short horizon (and with `extra` appended), as a scenario file.
 pub(crate) fn scenario(dir: &Path, preset: &str, horizon_s: f64, extra: &str) -> PathBuf {
@@ -83,22 +73,23 @@ fn check_fleet(scenario: &Path, trigger: &str, robots: u32) -> Value {
 
 use super::system::RULES;
 
-#[test]
-fn a_fleet_of_2_equals_the_simulator_under_every_rule() {
+/// [`check_fleet`] of `robots` on 10 s of `preset`, under every rule.
+fn check_fleet_under_every_rule(preset: &str, robots: u32) {
     let dir = tempfile::tempdir().unwrap();
-    let s = scenario(dir.path(), "paper-track", 10.0, "");
+    let s = scenario(dir.path(), preset, 10.0, "");
     for rule in RULES {
-        check_fleet(&s, rule, 2);
+        check_fleet(&s, rule, robots);
     }
 }
 
 #[test]
+fn a_fleet_of_2_equals_the_simulator_under_every_rule() {
+    check_fleet_under_every_rule("paper-track", 2);
+}
+
+#[test]
 fn a_fleet_of_8_equals_the_simulator_under_every_rule() {
-    let dir = tempfile::tempdir().unwrap();
-    let s = scenario(dir.path(), "paper-experiment", 10.0, "");
-    for rule in RULES {
-        check_fleet(&s, rule, 8);
-    }
+    check_fleet_under_every_rule("paper-experiment", 8);
 }
 
 #[test]

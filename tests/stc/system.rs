@@ -4,28 +4,11 @@
 //! Why this file is long: the whole-system tests share the run/simulate/report harness at the
 //! top of the file; each test is short.
 
-use crate::stc;
+use crate::{json, output, read_json, stc};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Output, Stdio};
 use std::time::{Duration, Instant};
-
-fn output(args: &[&str]) -> Output {
-    stc().args(args).output().expect("stc runs")
-}
-
-fn json(o: &Output) -> Value {
-    assert!(
-        o.status.success(),
-        "stc failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_slice(&o.stdout).expect("JSON on stdout")
-}
-
-fn read_json(path: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(path).expect("file exists")).expect("valid JSON")
-}
 
 /// Processes whose command line mentions `needle` (the run's unique output folder).
 pub(crate) fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
@@ -231,6 +214,20 @@ fn wait_for_services(needle: &str, count: usize) -> Vec<(u32, String)> {
     }
 }
 
+/// Starts `stc run args… --out out` and returns once its five services run (or 20 s have
+/// passed) and it has its trace ([`wait_for_trace`]): the launcher, `out` as an argument, and
+/// the services found.
+fn start_run(out: &Path, args: &[&str]) -> (Child, String, Vec<(u32, String)>) {
+    let out_s = out.to_string_lossy().to_string();
+    let launcher = spawn_run(&[&["run"], args, &["--out", &out_s]].concat());
+    let services = wait_for_services(&out_s, 5);
+    wait_for_trace(out);
+    (launcher, out_s, services)
+}
+
+/// A wall-clock run that would last 80 s.
+const WALL_RUN: [&str; 4] = ["--preset", "paper-track", "--clock", "wall"];
+
 /// Waits (at most 20 s) until the run in `out` has its trace: the monitor is built, so the run
 /// starts as soon as every service is ready. On a loaded machine the services' processes
 /// exist well before that, and a test that acts on the running loop must not act earlier.
@@ -296,20 +293,8 @@ fn wait_or_describe(
 fn a_killed_service_stops_the_run_and_the_next_run_works() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("killed");
-    let out_s = out.to_string_lossy().to_string();
-    // A wall-clock run that would last 80 s.
-    let mut launcher = spawn_run(&[
-        "run",
-        "--preset",
-        "paper-track",
-        "--clock",
-        "wall",
-        "--out",
-        &out_s,
-    ]);
-    let services = wait_for_services(&out_s, 5);
+    let (mut launcher, out_s, services) = start_run(&out, &WALL_RUN);
     assert_eq!(services.len(), 5, "{services:?}");
-    wait_for_trace(&out);
     std::thread::sleep(Duration::from_millis(300));
     let (plant, _) = services
         .iter()
@@ -350,18 +335,8 @@ fn a_killed_service_stops_the_run_and_the_next_run_works() {
 fn sigterm_stops_everything_cleanly_and_finalises_the_trace() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("terminated");
-    let out_s = out.to_string_lossy().to_string();
-    let mut launcher = spawn_run(&[
-        "run",
-        "--preset",
-        "paper-track",
-        "--clock",
-        "wall",
-        "--out",
-        &out_s,
-    ]);
-    assert_eq!(wait_for_services(&out_s, 5).len(), 5);
-    wait_for_trace(&out);
+    let (mut launcher, out_s, services) = start_run(&out, &WALL_RUN);
+    assert_eq!(services.len(), 5);
     std::thread::sleep(Duration::from_millis(500));
     unsafe {
         libc::kill(launcher.id() as i32, libc::SIGTERM);
@@ -628,23 +603,18 @@ fn a_silent_remote_centre_makes_the_plant_stop_the_robot() {
         40.0,
         "\n[plant]\nsafety_timeout_s = 0.3\n",
     );
-    let out = dir.path().join("run");
-    let out_s = out.to_string_lossy().to_string();
     // paper-reach samples at 0, 7.24, 17.28 and 27.14 s: at 8× that is 0, 0.91, 2.16, 3.39 s.
-    let launcher = spawn_run(&[
-        "run",
+    let scenario = scenario.to_string_lossy();
+    let args = [
         "--scenario",
-        &scenario.to_string_lossy(),
+        &scenario,
         "--clock",
         "wall",
         "--speed",
         "8",
-        "--out",
-        &out_s,
         "--json",
-    ]);
-    let services = wait_for_services(&out_s, 5);
-    wait_for_trace(&out);
+    ];
+    let (launcher, _, services) = start_run(&dir.path().join("run"), &args);
     let (scheduler, _) = services
         .iter()
         .find(|(_, c)| c.contains("service scheduler"))
@@ -723,13 +693,7 @@ fn sigkill(pid: u32) {
 /// returns the launcher's output, the output folder (kept in `dir`).
 fn run_killing(dir: &Path, victim: &str, extra: &[&str]) -> (Output, PathBuf) {
     let out = dir.join("run");
-    let out_s = out.to_string_lossy().to_string();
-    let mut args = vec!["run"];
-    args.extend(LONG_RUN);
-    args.extend(["--out", &out_s, "--json"]);
-    args.extend(extra);
-    let launcher = spawn_run(&args);
-    let services = wait_for_services(&out_s, 5);
+    let (launcher, out_s, services) = start_run(&out, &[&LONG_RUN[..], &["--json"], extra].concat());
     assert_eq!(services.len(), 5, "{services:?}");
     wait_for_progress(&out);
     sigkill(pid_of(&services, victim));
@@ -851,12 +815,8 @@ fn restart_never_and_unrestartable_services_end_the_run() {
 fn exceeding_max_restarts_ends_the_run_with_an_error() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let out_s = out.to_string_lossy().to_string();
-    let mut args = vec!["run"];
-    args.extend(LONG_RUN);
-    args.extend(["--out", &out_s, "--restart", "on-failure", "--max-restarts", "1"]);
-    let launcher = spawn_run(&args);
-    let services = wait_for_services(&out_s, 5);
+    let restart = ["--restart", "on-failure", "--max-restarts", "1"];
+    let (launcher, out_s, services) = start_run(&out, &[&LONG_RUN[..], &restart].concat());
     wait_for_progress(&out);
     let first = pid_of(&services, "controller");
     sigkill(first);
@@ -895,12 +855,7 @@ fn a_corrupt_message_is_counted_as_rejected_in_the_summary() {
     use stc_runtime::{create_node, Counters, TopicPublisher};
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let out_s = out.to_string_lossy().to_string();
-    let mut args = vec!["run"];
-    args.extend(LONG_RUN);
-    args.extend(["--out", &out_s, "--json"]);
-    let launcher = spawn_run(&args);
-    let services = wait_for_services(&out_s, 5);
+    let (launcher, out_s, services) = start_run(&out, &[&LONG_RUN[..], &["--json"]].concat());
     let cmdline = &services[0].1;
     let run_id = cmdline
         .split_whitespace()
