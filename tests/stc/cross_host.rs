@@ -6,7 +6,7 @@
 //! kind of bad input, each host lost, the link's figures, the delay compensation, the Python
 //! robot) and the helpers that start the two launchers.
 
-use crate::stc;
+use crate::{read_json, stc, stderr};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -48,14 +48,6 @@ fn finish(mut child: Child, timeout: Duration, what: &str) -> Output {
     );
 }
 
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn read_json(path: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
-
 /// The trace's records, without what names the run (its id) or the wall clock (logs).
 fn records(trace: &Path) -> stc_trace::Trace {
     let mut t = stc_trace::read_trace(trace).unwrap();
@@ -65,6 +57,13 @@ fn records(trace: &Path) -> stc_trace::Trace {
     t.logs.clear();
     t.message_counts.remove("/log");
     t
+}
+
+/// The arguments of `stc run` as the centre listening at `endpoint` (`role` "centre") or as a
+/// robot host connecting to it ("robot"), writing into `out`, with `args`.
+fn host_args<'a>(role: &'a str, endpoint: &'a str, out: &'a str, args: &[&'a str]) -> Vec<&'a str> {
+    let flag = if role == "centre" { "--listen" } else { "--connect" };
+    [&["run", "--role", role, flag, endpoint, "--out", out][..], args].concat()
 }
 
 /// The centre and the robot hosts of one run, started together (one robot host per entry of
@@ -83,11 +82,12 @@ fn split_run_with(
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let out = dir.join("centre");
     let out_s = out.to_string_lossy().to_string();
-    let mut centre: Vec<&str> = vec![
-        "run", "--role", "centre", "--listen", &endpoint, "--out", &out_s, "--json",
-    ];
-    centre.extend(run_args);
-    centre.extend(centre_args);
+    let centre = host_args(
+        "centre",
+        &endpoint,
+        &out_s,
+        &[&["--json"], run_args, centre_args].concat(),
+    );
     let robot_outs: Vec<String> = (0..robot_hosts.len())
         .map(|i| dir.join(format!("robot{i}")).to_string_lossy().to_string())
         .collect();
@@ -96,18 +96,12 @@ fn split_run_with(
         .iter()
         .zip(&robot_outs)
         .map(|(extra, robot_out)| {
-            let mut robot: Vec<&str> = vec![
-                "run",
-                "--role",
+            spawn(&host_args(
                 "robot",
-                "--connect",
                 &endpoint,
-                "--out",
                 robot_out,
-            ];
-            robot.extend(run_args);
-            robot.extend(*extra);
-            spawn(&robot)
+                &[run_args, extra].concat(),
+            ))
         })
         .collect();
     let r = robots
@@ -504,32 +498,19 @@ fn mismatched_scenarios_on_the_two_hosts_exit_2_naming_the_hash() {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let out = |n: &str| dir.path().join(n).to_string_lossy().to_string();
     let (co, ro) = (out("c"), out("r"));
-    let c = spawn(&[
-        "run",
-        "--preset",
-        "paper-reach",
-        "--role",
+    let wait = ["--peer-timeout", "20"];
+    let c = spawn(&host_args(
         "centre",
-        "--listen",
         &endpoint,
-        "--out",
         &co,
-        "--peer-timeout",
-        "20",
-    ]);
-    let r = spawn(&[
-        "run",
-        "--preset",
-        "paper-experiment",
-        "--role",
+        &[&["--preset", "paper-reach"], &wait[..]].concat(),
+    ));
+    let r = spawn(&host_args(
         "robot",
-        "--connect",
         &endpoint,
-        "--out",
         &ro,
-        "--peer-timeout",
-        "20",
-    ]);
+        &[&["--preset", "paper-experiment"], &wait[..]].concat(),
+    ));
     let r = finish(r, Duration::from_secs(60), "the robot host");
     let c = finish(c, Duration::from_secs(60), "the centre");
     for (o, who) in [(&r, "robot host"), (&c, "centre")] {
@@ -549,19 +530,12 @@ fn an_unreachable_centre_is_a_clear_error_within_a_bounded_time() {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let ro = dir.path().join("r").to_string_lossy().to_string();
     let start = Instant::now();
-    let r = spawn(&[
-        "run",
-        "--preset",
-        "paper-reach",
-        "--role",
+    let r = spawn(&host_args(
         "robot",
-        "--connect",
         &endpoint,
-        "--out",
         &ro,
-        "--peer-timeout",
-        "2",
-    ]);
+        &["--preset", "paper-reach", "--peer-timeout", "2"],
+    ));
     let r = finish(r, Duration::from_secs(40), "the robot host");
     assert_eq!(r.status.code(), Some(1), "{}", stderr(&r));
     assert!(stderr(&r).contains(&endpoint), "{}", stderr(&r));
@@ -581,12 +555,8 @@ fn kill_mid_run(victim: &str) -> (Output, PathBuf, Duration) {
     let out = |n: &str| dir.join(n).to_string_lossy().to_string();
     let (co, ro) = (out("c"), out("r"));
     let common = ["--preset", "paper-experiment", "--clock", "wall", "--speed", "4"];
-    let mut c_args = vec!["run", "--role", "centre", "--listen", &endpoint, "--out", &co];
-    c_args.extend(common);
-    let mut r_args = vec!["run", "--role", "robot", "--connect", &endpoint, "--out", &ro];
-    r_args.extend(common);
-    let mut c = spawn(&c_args);
-    let mut r = spawn(&r_args);
+    let mut c = spawn(&host_args("centre", &endpoint, &co, &common));
+    let mut r = spawn(&host_args("robot", &endpoint, &ro, &common));
     // Mid-run: the centre's trace has started (the link is up, the loop about to start), and
     // 8 s of run time later the first updates have crossed it (at 0, 4.8, 6.3 and 7.7 s).
     crate::system::wait_for_trace(&dir.join("c"));
@@ -721,14 +691,11 @@ fn a_sim_run_split_over_two_network_namespaces_equals_the_one_host_run() {
     let (co_s, ro_s) = (co.to_string_lossy().to_string(), ro.to_string_lossy().to_string());
     // The centre's address exists only inside the two namespaces.
     let endpoint = "tcp/10.231.0.1:7447";
-    let mut c_args = vec![
-        "run", "--role", "centre", "--listen", endpoint, "--out", &co_s, "--json",
-    ];
-    c_args.extend(run_args);
-    let mut r_args = vec!["run", "--role", "robot", "--connect", endpoint, "--out", &ro_s];
-    r_args.extend(run_args);
-    let c = ns.stc_in("centre", &c_args);
-    let r = ns.stc_in("robot", &r_args);
+    let c = ns.stc_in(
+        "centre",
+        &host_args("centre", endpoint, &co_s, &[&["--json"], &run_args[..]].concat()),
+    );
+    let r = ns.stc_in("robot", &host_args("robot", endpoint, &ro_s, &run_args));
     let r = finish(r, Duration::from_secs(120), "the robot host");
     let c = finish(c, Duration::from_secs(120), "the centre");
     assert!(c.status.success(), "centre: {}", stderr(&c));
@@ -778,11 +745,12 @@ fn stc_run_role_centre_drives_the_python_robot_like_the_rust_plant() {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let out = dir.path().join("centre");
     let out_s = out.to_string_lossy().to_string();
-    let mut args = vec![
-        "run", "--role", "centre", "--listen", &endpoint, "--out", &out_s, "--json",
-    ];
-    args.extend(run_args);
-    let centre = spawn(&args);
+    let centre = spawn(&host_args(
+        "centre",
+        &endpoint,
+        &out_s,
+        &[&["--json"], &run_args[..]].concat(),
+    ));
     // The centre writes the scenario it runs before anything starts: the robot hashes it.
     let scenario = out.join("scenario.toml");
     let deadline = Instant::now() + Duration::from_secs(20);
