@@ -3,14 +3,15 @@
 //! Debian's headless Chromium. The run's summary must not change for being watched.
 
 use crate::live_viewer::{
-    accesses, chromium, experiment, last_json, node_modules, python, root, run_checked, updates,
+    accesses, chromium, experiment, foxglove_client, last_json, node_modules, python, root, run_checked,
+    updates,
 };
-use crate::stc;
+use crate::{read_json, stc};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::net::TcpListener;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
 
@@ -66,8 +67,9 @@ impl LiveRun {
         }
     }
 
-    /// Waits for the run to end (at most 3 minutes); its exit status and stderr.
-    fn finish(&mut self) -> (ExitStatus, Vec<String>) {
+    /// Waits for the run to end (at most 3 minutes) and checks that it succeeded and that its
+    /// viewer stayed to the end.
+    fn finish(&mut self) {
         let deadline = Instant::now() + Duration::from_secs(180);
         let status = loop {
             if let Some(s) = self.child.try_wait().unwrap() {
@@ -81,7 +83,14 @@ impl LiveRun {
         while let Ok(l) = self.stderr.recv_timeout(Duration::from_secs(5)) {
             lines.push(l);
         }
-        (status, lines)
+        assert!(status.success(), "{status}: {lines:#?}");
+        // No line says the viewer ended early or was late.
+        for l in &lines {
+            assert!(
+                !l.contains("the live viewer") || l.starts_with("stc run: live viewer on"),
+                "{l}"
+            );
+        }
     }
 
     fn summary(&self) -> Value {
@@ -93,21 +102,6 @@ impl Drop for LiveRun {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
-    }
-}
-
-fn read_json(path: &Path) -> Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap()
-}
-
-/// No line of the run's stderr says the viewer ended early or was late.
-fn viewer_stayed(stderr: &[String]) {
-    for l in stderr {
-        assert!(
-            !l.contains("the live viewer") || l.starts_with("stc run: live viewer on"),
-            "{l}"
-        );
     }
 }
 
@@ -128,17 +122,14 @@ fn live_run_with_a_foxglove_client_counts_like_the_summary_and_changes_nothing()
     // a viewer starved of CPU), so the messages are at most the run's; the counters are
     // cumulative and exact.
     let o = run_checked(
-        Command::new(python())
-            .arg(root().join("tests/live/foxglove_client.py"))
-            .args(["stream", &run.addr, "--lossy"])
+        foxglove_client("stream", &run.addr)
+            .args(["--lossy"])
             .args(["--updates", &updates(reference).to_string()])
             .args(["--accesses", &accesses(reference).to_string()])
             .args(["--poses", &POSES.to_string()]),
         "python client",
     );
-    let (status, stderr) = run.finish();
-    assert!(status.success(), "{status}: {stderr:#?}");
-    viewer_stayed(&stderr);
+    run.finish();
     // Watched by a client, a sim run's summary is the unwatched run's, bit for bit.
     let summary = run.summary();
     assert_eq!(summary, reference.summary, "the summary changed under --live");
@@ -181,16 +172,13 @@ fn live_run_on_the_wall_clock_shows_a_foxglove_client_every_update_and_pose() {
     // On the wall clock the counts are the run's own, known at its end: the client reads
     // them from the run's summary.json once it is written.
     let o = run_checked(
-        Command::new(python())
-            .arg(root().join("tests/live/foxglove_client.py"))
-            .args(["stream", &run.addr, "--summary"])
+        foxglove_client("stream", &run.addr)
+            .args(["--summary"])
             .arg(run.out.join("summary.json"))
             .args(["--poses", &poses(36).to_string()]),
         "python client",
     );
-    let (status, stderr) = run.finish();
-    assert!(status.success(), "{status}: {stderr:#?}");
-    viewer_stayed(&stderr);
+    run.finish();
     let summary = run.summary();
     assert_eq!(summary["clock"], "wall");
     let seen = last_json(&o);
@@ -212,9 +200,7 @@ fn live_run_on_the_wall_clock_shows_a_foxglove_client_every_update_and_pose() {
 fn live_run_without_a_client_is_a_run_without_live() {
     let reference = experiment();
     let mut run = LiveRun::start(&["--preset", "paper-experiment"]);
-    let (status, stderr) = run.finish();
-    assert!(status.success(), "{status}: {stderr:#?}");
-    viewer_stayed(&stderr);
+    run.finish();
     assert_eq!(run.summary(), reference.summary);
     // The record is the same too: `stc report` recomputes the same summary from the trace.
     let o = run_checked(
@@ -261,9 +247,7 @@ fn live_run_page_in_chromium_counts_like_the_summary_during_a_wall_clock_run() {
             .args(["-", "1"]),
         "chromium page check",
     );
-    let (status, stderr) = run.finish();
-    assert!(status.success(), "{status}: {stderr:#?}");
-    viewer_stayed(&stderr);
+    run.finish();
     let summary = run.summary();
     let page = last_json(&o);
     eprintln!("{page:#}");
@@ -349,9 +333,7 @@ fn live_run_survives_a_client_sending_garbage() {
         "--wait-for-client",
     ]);
     let o = run_checked(
-        Command::new(python())
-            .arg(root().join("tests/live/foxglove_client.py"))
-            .args(["garbage", &run.addr]),
+        &mut foxglove_client("garbage", &run.addr),
         "python garbage client",
     );
     let seen = last_json(&o);
@@ -360,9 +342,7 @@ fn live_run_survives_a_client_sending_garbage() {
         run.child.try_wait().unwrap().is_none(),
         "the run ended before the garbage was all sent: make it longer"
     );
-    let (status, stderr) = run.finish();
-    assert!(status.success(), "{status}: {stderr:#?}");
-    viewer_stayed(&stderr);
+    run.finish();
     // The run went on to its end, every publish accounted for (the counts of a wall-clock
     // run are its own).
     let summary = run.summary();
@@ -390,16 +370,13 @@ fn a_live_fleet_is_seen_robot_by_robot_and_its_summary_does_not_change() {
     let accesses: u64 = (0..3).map(per_robot_accesses).sum();
     let mut run = LiveRun::start(&[&args[..], &["--wait-for-client"]].concat());
     let o = run_checked(
-        Command::new(python())
-            .arg(root().join("tests/live/foxglove_client.py"))
-            .args(["stream", &run.addr, "--lossy", "--robots", "3"])
+        foxglove_client("stream", &run.addr)
+            .args(["--lossy", "--robots", "3"])
             .args(["--updates", &updates.to_string()])
             .args(["--accesses", &accesses.to_string()]),
         "python client",
     );
-    let (status, stderr) = run.finish();
-    assert!(status.success(), "{status}: {stderr:#?}");
-    viewer_stayed(&stderr);
+    run.finish();
     assert_eq!(
         run.summary(),
         reference,

@@ -169,6 +169,16 @@ fn replay(traces: &[&Path], extra: &[&str]) -> Replay {
     }
 }
 
+/// The Foxglove-protocol test client (tests/live/foxglove_client.py) in `mode` against the
+/// viewer at `addr`.
+pub(crate) fn foxglove_client(mode: &str, addr: &str) -> Command {
+    let mut client = Command::new(python());
+    client
+        .arg(root().join("tests/live/foxglove_client.py"))
+        .args([mode, addr]);
+    client
+}
+
 pub(crate) fn run_checked(cmd: &mut Command, what: &str) -> Output {
     let o = cmd
         .output()
@@ -197,9 +207,7 @@ fn a_foxglove_protocol_client_sees_the_replayed_run() {
         &["--speed", "24", "--wait-for-client", "--hold", "60"],
     );
     let o = run_checked(
-        Command::new(python())
-            .arg(root().join("tests/live/foxglove_client.py"))
-            .args(["stream", &server.addr])
+        foxglove_client("stream", &server.addr)
             .args(["--updates", &updates(run).to_string()])
             .args(["--accesses", &accesses(run).to_string()]),
         "python client",
@@ -237,9 +245,8 @@ fn a_fleet_replay_is_seen_robot_by_robot() {
         &["--speed", "36", "--wait-for-client", "--hold", "60"],
     );
     let o = run_checked(
-        Command::new(python())
-            .arg(root().join("tests/live/foxglove_client.py"))
-            .args(["stream", &server.addr, "--robots", "2"])
+        foxglove_client("stream", &server.addr)
+            .args(["--robots", "2"])
             .args(["--updates", &(updates(a) + updates(b)).to_string()])
             .args(["--accesses", &(accesses(a) + accesses(b)).to_string()]),
         "python client",
@@ -257,9 +264,7 @@ fn garbage_from_clients_is_answered_or_dropped_and_the_viewer_goes_on() {
     let run = experiment();
     let mut server = replay(&[&run.trace], &["--speed", "4", "--hold", "60"]);
     let o = run_checked(
-        Command::new(python())
-            .arg(root().join("tests/live/foxglove_client.py"))
-            .args(["garbage", &server.addr]),
+        &mut foxglove_client("garbage", &server.addr),
         "python garbage client",
     );
     let seen = last_json(&o);
