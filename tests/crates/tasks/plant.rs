@@ -125,6 +125,21 @@ fn next_command(k: usize, t_k: Nanos, schedule: &[(Nanos, f64, f64)]) -> Option<
         .map(|&(t_next, v, w)| command(k as u64, t_k, t_next, v, w))
 }
 
+/// The `k`-th command of the schedule answering a measurement at `t_k` (past the schedule, a
+/// stop until the horizon), with `mutation`'s fields if there is one.
+fn fuzzed_command(
+    k: usize,
+    t_k: Nanos,
+    schedule: &[(Nanos, f64, f64)],
+    mutation: &Option<Mutation>,
+) -> Command {
+    let valid = next_command(k, t_k, schedule).unwrap_or(command(k as u64, t_k, HORIZON, 0.0, 0.0));
+    match mutation {
+        None => valid,
+        Some(m) => m.apply(&valid),
+    }
+}
+
 /// What the runner does in lockstep after an input: every deadline, at once.
 fn settle(p: &mut PlantLogic, mut step: PlantStep) -> PlantStep {
     while let Some(d) = p.deadline() {
@@ -216,11 +231,7 @@ proptest! {
         let mut t_k = 0;
         for step in steps {
             // The next command of the schedule for the plant's current state.
-            let valid = next_command(k, t_k, &schedule).unwrap_or(command(k as u64, t_k, HORIZON, 0.0, 0.0));
-            let cmd = match &step {
-                None => valid,
-                Some(m) => m.apply(&valid),
-            };
+            let cmd = fuzzed_command(k, t_k, &schedule, &step);
             let r = fuzzed.on_command(&cmd, t_k);
             if let Ok(out) = r {
                 let a = settle(&mut fuzzed, out);
@@ -262,11 +273,7 @@ proptest! {
                 t_k = sampled(&a).unwrap_or(t_k);
                 continue;
             }
-            let valid = next_command(k, t_k, &schedule).unwrap_or(command(k as u64, t_k, HORIZON, 0.0, 0.0));
-            let cmd = match &mutation {
-                None => valid,
-                Some(m) => m.apply(&valid),
-            };
+            let cmd = fuzzed_command(k, t_k, &schedule, &mutation);
             let r = fuzzed.on_command(&cmd, now);
             if let Ok(a) = r {
                 let b = clean.on_command(&cmd, now);
