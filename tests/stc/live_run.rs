@@ -3,7 +3,7 @@
 //! Debian's headless Chromium. The run's summary must not change for being watched.
 
 use crate::live_viewer::{
-    accesses, chromium, experiment, foxglove_client, last_json, node_modules, python, root, run_checked,
+    accesses, chromium, experiment, foxglove_client, last_json, page_check, python, root, run_checked,
     updates,
 };
 use crate::{read_json, stc};
@@ -65,6 +65,25 @@ impl LiveRun {
             addr,
             stderr: rx,
         }
+    }
+
+    /// paper-experiment's first 36 s on the wall clock at `speed`×, waiting for a client; the
+    /// folder of its scenario file is kept with it.
+    fn wall_36s(speed: &str) -> (tempfile::TempDir, LiveRun) {
+        let dir = tempfile::tempdir().unwrap();
+        let scenario = crate::fleet::scenario(dir.path(), "paper-experiment", 36.0, "");
+        let scenario = scenario.to_string_lossy();
+        let args = [
+            "--scenario",
+            &scenario,
+            "--clock",
+            "wall",
+            "--speed",
+            speed,
+            "--wait-for-client",
+        ];
+        let run = LiveRun::start(&args);
+        (dir, run)
     }
 
     /// Waits for the run to end (at most 3 minutes) and checks that it succeeded and that its
@@ -158,17 +177,7 @@ fn live_run_with_a_foxglove_client_counts_like_the_summary_and_changes_nothing()
 fn live_run_on_the_wall_clock_shows_a_foxglove_client_every_update_and_pose() {
     // paper-experiment's first 36 s of run time in 4.5 s: a client keeps up, and sees
     // everything, exactly.
-    let dir = tempfile::tempdir().unwrap();
-    let scenario = crate::fleet::scenario(dir.path(), "paper-experiment", 36.0, "");
-    let mut run = LiveRun::start(&[
-        "--scenario",
-        &scenario.to_string_lossy(),
-        "--clock",
-        "wall",
-        "--speed",
-        "8",
-        "--wait-for-client",
-    ]);
+    let (_dir, mut run) = LiveRun::wall_36s("8");
     // On the wall clock the counts are the run's own, known at its end: the client reads
     // them from the run's summary.json once it is written.
     let o = run_checked(
@@ -222,27 +231,12 @@ fn live_run_page_in_chromium_counts_like_the_summary_during_a_wall_clock_run() {
     };
     // Watched as it happens: paper-experiment's first 36 s of run time in 3 s; the page is
     // loaded before it starts.
-    let dir = tempfile::tempdir().unwrap();
-    let scenario = crate::fleet::scenario(dir.path(), "paper-experiment", 36.0, "");
-    let mut run = LiveRun::start(&[
-        "--scenario",
-        &scenario.to_string_lossy(),
-        "--clock",
-        "wall",
-        "--speed",
-        "12",
-        "--wait-for-client",
-    ]);
+    let (_dir, mut run) = LiveRun::wall_36s("12");
     // On the wall clock the counts are the run's own: the page check reads them from the
     // run's summary.json once it is written, then waits for the page to show them.
     let shots = tempfile::tempdir().unwrap();
     let o = run_checked(
-        Command::new("node")
-            .env("STC_CHROMIUM", &chromium)
-            .env("STC_TEST_NODE_MODULES", node_modules())
-            .arg(root().join("tests/live/page_check.mjs"))
-            .arg(format!("http://{}/", run.addr))
-            .arg(shots.path())
+        page_check(&chromium, &run.addr, shots.path())
             .arg(format!("@{}", run.out.join("summary.json").display()))
             .args(["-", "1"]),
         "chromium page check",

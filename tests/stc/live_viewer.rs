@@ -301,6 +301,18 @@ pub(crate) fn node_modules() -> PathBuf {
     dir
 }
 
+/// tests/live/page_check.mjs: the page the viewer at `addr` serves, checked in headless
+/// `chromium`, its screenshots written into `shots`.
+pub(crate) fn page_check(chromium: &Path, addr: &str, shots: &Path) -> Command {
+    let mut node = Command::new("node");
+    node.env("STC_CHROMIUM", chromium)
+        .env("STC_TEST_NODE_MODULES", node_modules())
+        .arg(root().join("tests/live/page_check.mjs"))
+        .arg(format!("http://{addr}/"))
+        .arg(shots);
+    node
+}
+
 /// The page in headless Chromium during a replay: counters equal to the summaries at the end,
 /// and each robot's path drawn in its colour on a screenshot.
 fn page_test(runs: &[&Recorded], speed: &str) {
@@ -317,17 +329,11 @@ fn page_test(runs: &[&Recorded], speed: &str) {
     let total_updates: u64 = runs.iter().map(|r| updates(r)).sum();
     let total_accesses: u64 = runs.iter().map(|r| accesses(r)).sum();
     let o = run_checked(
-        Command::new("node")
-            .env("STC_CHROMIUM", &chromium)
-            .env("STC_TEST_NODE_MODULES", node_modules())
-            .arg(root().join("tests/live/page_check.mjs"))
-            .arg(format!("http://{}/", server.addr))
-            .arg(out.path())
-            .args([
-                total_updates.to_string(),
-                total_accesses.to_string(),
-                runs.len().to_string(),
-            ]),
+        page_check(&chromium, &server.addr, out.path()).args([
+            total_updates.to_string(),
+            total_accesses.to_string(),
+            runs.len().to_string(),
+        ]),
         "chromium page check",
     );
     let page = last_json(&o);
