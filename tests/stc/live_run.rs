@@ -73,16 +73,8 @@ impl LiveRun {
         let dir = tempfile::tempdir().unwrap();
         let scenario = crate::fleet::scenario(dir.path(), "paper-experiment", 36.0, "");
         let scenario = scenario.to_string_lossy();
-        let args = [
-            "--scenario",
-            &scenario,
-            "--clock",
-            "wall",
-            "--speed",
-            speed,
-            "--wait-for-client",
-        ];
-        let run = LiveRun::start(&args);
+        let wall = ["--clock", "wall", "--speed", speed];
+        let run = LiveRun::start(&[&["--scenario", &scenario, "--wait-for-client"][..], &wall].concat());
         (dir, run)
     }
 

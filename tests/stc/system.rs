@@ -605,15 +605,8 @@ fn a_silent_remote_centre_makes_the_plant_stop_the_robot() {
     );
     // paper-reach samples at 0, 7.24, 17.28 and 27.14 s: at 8× that is 0, 0.91, 2.16, 3.39 s.
     let scenario = scenario.to_string_lossy();
-    let args = [
-        "--scenario",
-        &scenario,
-        "--clock",
-        "wall",
-        "--speed",
-        "8",
-        "--json",
-    ];
+    let wall = ["--clock", "wall", "--speed", "8"];
+    let args = [&["--scenario", &scenario, "--json"][..], &wall].concat();
     let (launcher, _, services) = start_run(&dir.path().join("run"), &args);
     let (scheduler, _) = services
         .iter()
