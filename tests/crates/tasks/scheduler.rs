@@ -7,19 +7,15 @@ use ipc_types::messages::{Command, ControlOutput, Header, Measurement, Predictio
 use ipc_types::Refusal;
 use proptest::prelude::*;
 
-use super::non_finite;
+use super::{
+    mask, mutate_control, mutate_measurement, non_finite, preset_run, wild_code, wild_f64, wild_index,
+    wild_time, Mask, PRESETS,
+};
 use stc_core::plant::IdealPlant;
-use stc_core::{Nanos, Pose, RunSpec, Supervisor, Velocity};
+use stc_core::{Nanos, RunSpec, Velocity};
+use stc_tasks::controller::ControllerLogic;
 use stc_tasks::scheduler::SchedulerLogic;
 
-/// A short run of a preset under a rule, so that a case costs little.
-fn spec(preset: &str, trigger: &str) -> RunSpec {
-    let mut s = stc_core::preset(preset).unwrap().with_trigger(trigger).unwrap();
-    s.horizon_s = 6.0;
-    s.compile().unwrap()
-}
-
-const PRESETS: [&str; 3] = ["paper-reach", "paper-track", "paper-experiment"];
 const TRIGGERS: [&str; 4] = ["lyapunov", "periodic:0.5", "error:0.25", "lyapunov:0.5"];
 
 /// One message into the scheduler.
@@ -60,7 +56,8 @@ fn apply(s: &mut SchedulerLogic, spec: &RunSpec, input: &Input) -> Output {
 fn clean_run(spec: &RunSpec, plan_late: bool) -> Vec<(Input, Output)> {
     let mut s = SchedulerLogic::new(spec.clone());
     let mut plant = IdealPlant::new(spec.start);
-    let mut sup = Supervisor::new(spec.controller);
+    let mut controller = ControllerLogic::new(spec);
+    controller.on_plan(spec.plan.clone()).unwrap();
     let mut out = Vec::new();
     let step = |s: &mut SchedulerLogic, input: Input, out: &mut Vec<(Input, Output)>| {
         let o = apply(s, spec, &input);
@@ -93,24 +90,10 @@ fn clean_run(spec: &RunSpec, plan_late: bool) -> Vec<(Input, Output)> {
             };
         }
         let wake = wake.expect("a wake-up once the plan is known");
-        let d = sup.decide(
-            wake.sample_time_ns,
-            Pose::new(wake.x, wake.y, wake.theta),
-            &spec.plan,
-        );
-        let o = ControlOutput {
-            header: Header::at(wake.sample_time_ns),
-            update_index: k,
-            v: d.u.v,
-            w: d.u.w,
-            lyapunov: d.lyapunov,
-            lyapunov_rate: d.lyapunov_rate,
-            phase: d.phase.code(),
-            stopped: d.stopped as u8,
-            has_switch: d.switch_time.is_some() as u8,
-            switch_time_ns: d.switch_time.unwrap_or(0),
-            reference_epoch_ns: d.context.reference_epoch,
-        };
+        let o = controller
+            .on_wake(&wake)
+            .expect("the controller answers a valid wake-up")
+            .expect("the controller has the plan");
         let cmd = match step(&mut s, Input::Control(o), &mut out) {
             Output::Control(Ok((_, cmd))) => cmd,
             other => panic!("{other:?}"),
@@ -130,46 +113,20 @@ fn clean_run(spec: &RunSpec, plan_late: bool) -> Vec<(Input, Output)> {
     out
 }
 
-/// Any float, with the troublesome ones often.
-fn wild_f64() -> impl Strategy<Value = f64> {
-    prop_oneof![
-        non_finite(),
-        Just(f64::MAX),
-        Just(f64::MIN),
-        Just(f64::MIN_POSITIVE),
-        Just(0.0),
-        Just(-0.0),
-        Just(1e300),
-        Just(-1e300),
-        -30.0..30.0f64,
-        any::<f64>(),
-    ]
-}
-
-/// Any instant, with the run's own instants and the extremes often.
-fn wild_time() -> impl Strategy<Value = Nanos> {
-    prop_oneof![
-        Just(i64::MIN),
-        Just(i64::MAX),
-        Just(-1i64),
-        Just(0i64),
-        (0..13i64).prop_map(|k| k * 500_000_000),
-        0..7_000_000_000i64,
-        any::<i64>(),
-    ]
-}
-
-fn wild_index() -> impl Strategy<Value = u64> {
-    prop_oneof![0..6u64, Just(u64::MAX), any::<u64>()]
-}
-
-fn wild_code() -> impl Strategy<Value = u8> {
-    prop_oneof![0..3u8, any::<u8>()]
+/// The instants of the scheduler's periodic grids (and the horizon) in the fuzzed runs.
+fn grid_instant() -> impl Strategy<Value = Nanos> {
+    (0..13i64).prop_map(|k| k * 500_000_000)
 }
 
 fn wild_measurement() -> impl Strategy<Value = Measurement> {
-    (wild_time(), wild_f64(), wild_f64(), wild_f64(), wild_index()).prop_map(|(t, x, y, theta, k)| {
-        Measurement {
+    (
+        wild_time(grid_instant()),
+        wild_f64(-30.0..30.0),
+        wild_f64(-30.0..30.0),
+        wild_f64(-30.0..30.0),
+        wild_index(0..6),
+    )
+        .prop_map(|(t, x, y, theta, k)| Measurement {
             header: Header::at(t),
             sample_time_ns: t,
             x,
@@ -177,16 +134,23 @@ fn wild_measurement() -> impl Strategy<Value = Measurement> {
             theta,
             update_index: k,
             ..Default::default()
-        }
-    })
+        })
 }
 
 fn wild_control() -> impl Strategy<Value = ControlOutput> {
     (
-        wild_index(),
-        [wild_f64(), wild_f64(), wild_f64(), wild_f64()],
-        [wild_code(), wild_code(), wild_code()],
-        prop_oneof![Just((0i64, 0i64)), (wild_time(), wild_time())],
+        wild_index(0..6),
+        [
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+        ],
+        [wild_code(0..3), wild_code(0..3), wild_code(0..3)],
+        prop_oneof![
+            Just((0i64, 0i64)),
+            (wild_time(grid_instant()), wild_time(grid_instant()))
+        ],
     )
         .prop_map(
             |(k, [v, w, lyapunov, lyapunov_rate], [phase, stopped, has_switch], (st, ep))| ControlOutput {
@@ -208,7 +172,7 @@ fn wild_control() -> impl Strategy<Value = ControlOutput> {
 /// Arbitrary values for some fields of a message (the bits of `mask` say which).
 #[derive(Clone, Debug)]
 struct Mutation {
-    mask: u16,
+    mask: Mask,
     floats: [f64; 4],
     times: [Nanos; 2],
     index: u64,
@@ -217,11 +181,16 @@ struct Mutation {
 
 fn mutation() -> impl Strategy<Value = Mutation> {
     (
-        any::<u16>(),
-        [wild_f64(), wild_f64(), wild_f64(), wild_f64()],
-        [wild_time(), wild_time()],
-        wild_index(),
-        [wild_code(), wild_code(), wild_code()],
+        mask(),
+        [
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+            wild_f64(-30.0..30.0),
+        ],
+        [wild_time(grid_instant()), wild_time(grid_instant())],
+        wild_index(0..6),
+        [wild_code(0..3), wild_code(0..3), wild_code(0..3)],
     )
         .prop_map(|(mask, floats, times, index, codes)| Mutation {
             mask,
@@ -233,52 +202,20 @@ fn mutation() -> impl Strategy<Value = Mutation> {
 }
 
 impl Mutation {
-    fn on(&self, bit: u16) -> bool {
-        self.mask & (1 << bit) != 0
-    }
-
     /// `input` with the selected fields replaced.
     fn apply(&self, input: &Input) -> Input {
         match *input {
-            Input::Plan(v) => Input::Plan(if self.on(0) { self.index } else { v }),
+            Input::Plan(mut v) => {
+                self.mask.set(0, &mut v, self.index);
+                Input::Plan(v)
+            }
             Input::Measurement(mut m) => {
-                let f = self.floats;
-                for (bit, field) in [(0, &mut m.x), (1, &mut m.y), (2, &mut m.theta)] {
-                    if self.on(bit) {
-                        *field = f[bit as usize];
-                    }
-                }
-                if self.on(3) {
-                    m.sample_time_ns = self.times[0];
-                }
-                if self.on(4) {
-                    m.update_index = self.index;
-                }
+                let [x, y, theta, _] = self.floats;
+                mutate_measurement(&mut m, self.mask, [x, y, theta], self.times[0], self.index);
                 Input::Measurement(m)
             }
             Input::Control(mut o) => {
-                let f = self.floats;
-                let floats = [&mut o.v, &mut o.w, &mut o.lyapunov, &mut o.lyapunov_rate];
-                for (bit, field) in floats.into_iter().enumerate() {
-                    if self.on(bit as u16) {
-                        *field = f[bit];
-                    }
-                }
-                let codes = [&mut o.phase, &mut o.stopped, &mut o.has_switch];
-                for (i, field) in codes.into_iter().enumerate() {
-                    if self.on(4 + i as u16) {
-                        *field = self.codes[i];
-                    }
-                }
-                if self.on(7) {
-                    o.switch_time_ns = self.times[0];
-                }
-                if self.on(8) {
-                    o.reference_epoch_ns = self.times[1];
-                }
-                if self.on(9) {
-                    o.update_index = self.index;
-                }
+                mutate_control(&mut o, self.mask, self.floats, self.codes, self.times, self.index);
                 Input::Control(o)
             }
         }
@@ -473,7 +410,7 @@ proptest! {
         plan_late in any::<bool>(),
         steps in proptest::collection::vec(step(), 0..60),
     ) {
-        let spec = spec(PRESETS[p], TRIGGERS[t]);
+        let spec = preset_run(PRESETS[p], Some(TRIGGERS[t]));
         let mut valid = clean_run(&spec, plan_late).into_iter().map(|(input, _)| input).peekable();
         let mut fuzzed = SchedulerLogic::new(spec.clone());
         let mut clean = SchedulerLogic::new(spec.clone());
@@ -512,7 +449,7 @@ proptest! {
         plan_late in any::<bool>(),
         injections in proptest::collection::vec(proptest::collection::vec(corruption(), 0..4), 1..16),
     ) {
-        let spec = spec(PRESETS[p], TRIGGERS[t]);
+        let spec = preset_run(PRESETS[p], Some(TRIGGERS[t]));
         let run = clean_run(&spec, plan_late);
         let mut fuzzed = SchedulerLogic::new(spec.clone());
         let mut expecting = Expecting::new(spec.trigger.horizon);
