@@ -481,7 +481,9 @@ fn a_self_triggered_wall_clock_run_makes_about_its_simulated_updates_while_the_p
     // more arrival update at the 1 m switch distance. Counted while the path moves: once the eight has ended (67.6 s) and the
     // reference stands still, the rule fires every few milliseconds from some states and not
     // from others, in the simulator too (start 1 cm further away: 623 updates instead of 33;
-    // BENCHMARKS.md, "Wall-clock lateness").
+    // BENCHMARKS.md, "Wall-clock lateness"). Under SCHED_FIFO (where permitted): on a loaded
+    // machine a normal process's commands reach the robot milliseconds late, and the rule
+    // then fires again and again after the switch (15 more updates beside the other tests).
     let before_end = |run: &serde_json::Value| {
         run["update_times_s"]
             .as_array()
@@ -492,7 +494,11 @@ fn a_self_triggered_wall_clock_run_makes_about_its_simulated_updates_while_the_p
     };
     let sim = json(&output(&["simulate", "--preset", "paper-experiment", "--json"]));
     let dir = tempfile::tempdir().unwrap();
-    let run = wall_run(&dir.path().join("wall"), "8", &["--preset", "paper-experiment"]);
+    let run = wall_run(
+        &dir.path().join("wall"),
+        "8",
+        &["--preset", "paper-experiment", "--realtime"],
+    );
     let (expected, got) = (before_end(&sim), before_end(&run));
     assert!(
         (got - expected).abs() <= WALL_UPDATES_TOLERANCE,
