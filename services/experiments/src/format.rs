@@ -404,7 +404,21 @@ pub fn sweep_to_text(sw: &Sweep) -> String {
     }
     let picked: Vec<String> = sw.picked.iter().map(|t| t.to_string()).collect();
     let _ = writeln!(s, "\npicked thresholds: {}", picked.join(", "));
+    let _ = writeln!(s, "{}", table_against_pick(sw));
     s
+}
+
+/// Whether the table runs the thresholds its sweep picks: a sweep on a changed preset or
+/// pose distribution shows here that the table's constant must follow.
+fn table_against_pick(sw: &Sweep) -> String {
+    let runs = sw.table.error_thresholds();
+    let list: Vec<String> = runs.iter().map(|t| t.to_string()).collect();
+    let verdict = if sw.picked == runs {
+        "the sweep's pick"
+    } else {
+        "NOT the sweep's pick: update its constant in services/experiments/src/tables.rs"
+    };
+    format!("Table {} runs {}: {verdict}", sw.table.number(), list.join(", "))
 }
 
 /// The sweep in Markdown.
@@ -430,6 +444,7 @@ pub fn sweep_to_markdown(sw: &Sweep) -> String {
             if picked { "**yes**" } else { "" }
         );
     }
+    let _ = writeln!(s, "\n{}", table_against_pick(sw));
     s
 }
 

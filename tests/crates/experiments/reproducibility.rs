@@ -98,3 +98,31 @@ fn table_3_runs_the_thresholds_its_sweep_picks() {
     let sweep = sweep_error(TableId::Experiment, &SWEEP_GRID, &cfg(1, 2), &in_process, &|| {}).unwrap();
     assert_eq!(sweep.picked, TABLE_3_ERROR_THRESHOLDS.to_vec());
 }
+
+/// A sweep's text and Markdown say whether the table runs its pick.
+#[test]
+fn a_sweep_says_whether_its_table_runs_the_pick() {
+    use stc_experiments::format::{sweep_to_markdown, sweep_to_text};
+    use stc_experiments::sweep::Sweep;
+    let sweep = |picked: Vec<f64>| Sweep {
+        table: TableId::Track,
+        runs: 100,
+        seed: 1,
+        points: Vec::new(),
+        picked,
+    };
+    let same = sweep(TableId::Track.error_thresholds().to_vec());
+    let other = sweep(vec![0.5, 1.0, 2.0]);
+    for text in [sweep_to_text(&same), sweep_to_markdown(&same)] {
+        assert!(
+            text.contains("Table 2 runs 0.05, 0.1, 0.25: the sweep's pick"),
+            "{text}"
+        );
+    }
+    for text in [sweep_to_text(&other), sweep_to_markdown(&other)] {
+        assert!(
+            text.contains("Table 2 runs 0.05, 0.1, 0.25: NOT the sweep's pick"),
+            "{text}"
+        );
+    }
+}
