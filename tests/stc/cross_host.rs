@@ -31,21 +31,20 @@ fn spawn(args: &[&str]) -> Child {
         .unwrap()
 }
 
-/// Waits for a child at most `timeout`; kills it and panics if it is still running then.
-fn finish(mut child: Child, timeout: Duration, what: &str) -> Output {
-    let deadline = Instant::now() + timeout;
-    while Instant::now() < deadline {
-        if child.try_wait().unwrap().is_some() {
-            return child.wait_with_output().unwrap();
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let _ = child.kill();
+/// Waits for a child at most `timeout`. If it is still running then: kills it, and with
+/// `out` (the host's output folder, which its services' command lines name too) every process
+/// of that host, and panics naming `what`, the processes still alive and where each of their
+/// threads waited, and the child's stderr so far.
+fn finish(mut child: Child, timeout: Duration, what: &str, out: Option<&str>) -> Output {
+    let hung = crate::system::wait_or_describe(&mut child, timeout, out).err();
     let o = child.wait_with_output().unwrap();
-    panic!(
-        "{what} still running after {timeout:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    if let Some(hung) = hung {
+        panic!(
+            "{what} still running after {timeout:?}: {hung}\nits stderr so far:\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    o
 }
 
 /// The trace's records, without what names the run (its id) or the wall clock (logs).
@@ -106,9 +105,11 @@ fn split_run_with(
         .collect();
     let r = robots
         .into_iter()
-        .map(|r| finish(r, Duration::from_secs(120), "a robot host"))
+        .zip(&robot_outs)
+        .enumerate()
+        .map(|(i, (r, o))| finish(r, Duration::from_secs(120), &format!("robot host {i}"), Some(o)))
         .collect();
-    let c = finish(c, Duration::from_secs(120), "the centre");
+    let c = finish(c, Duration::from_secs(120), "the centre", Some(&out_s));
     (c, r, out)
 }
 
@@ -511,8 +512,8 @@ fn mismatched_scenarios_on_the_two_hosts_exit_2_naming_the_hash() {
         &ro,
         &[&["--preset", "paper-experiment"], &wait[..]].concat(),
     ));
-    let r = finish(r, Duration::from_secs(60), "the robot host");
-    let c = finish(c, Duration::from_secs(60), "the centre");
+    let r = finish(r, Duration::from_secs(60), "the robot host", Some(&ro));
+    let c = finish(c, Duration::from_secs(60), "the centre", Some(&co));
     for (o, who) in [(&r, "robot host"), (&c, "centre")] {
         assert_eq!(o.status.code(), Some(2), "{who}: {}", stderr(o));
         assert!(stderr(o).contains("scenario"), "{who}: {}", stderr(o));
@@ -536,7 +537,7 @@ fn an_unreachable_centre_is_a_clear_error_within_a_bounded_time() {
         &ro,
         &["--preset", "paper-reach", "--peer-timeout", "2"],
     ));
-    let r = finish(r, Duration::from_secs(40), "the robot host");
+    let r = finish(r, Duration::from_secs(40), "the robot host", Some(&ro));
     assert_eq!(r.status.code(), Some(1), "{}", stderr(&r));
     assert!(stderr(&r).contains(&endpoint), "{}", stderr(&r));
     assert!(
@@ -573,7 +574,12 @@ fn kill_mid_run(victim: &str) -> (Output, PathBuf, Duration) {
     victim_child.kill().unwrap();
     let _ = victim_child.wait();
     let start = Instant::now();
-    let o = finish(survivor, Duration::from_secs(30), "the surviving host");
+    let o = finish(
+        survivor,
+        Duration::from_secs(30),
+        "the surviving host",
+        Some(&survivor_out.to_string_lossy()),
+    );
     let took = start.elapsed();
     eprintln!("the other side ended {took:?} after the kill");
     // Nothing of the surviving host is left running.
@@ -696,8 +702,8 @@ fn a_sim_run_split_over_two_network_namespaces_equals_the_one_host_run() {
         &host_args("centre", endpoint, &co_s, &[&["--json"], &run_args[..]].concat()),
     );
     let r = ns.stc_in("robot", &host_args("robot", endpoint, &ro_s, &run_args));
-    let r = finish(r, Duration::from_secs(120), "the robot host");
-    let c = finish(c, Duration::from_secs(120), "the centre");
+    let r = finish(r, Duration::from_secs(120), "the robot host", Some(&ro_s));
+    let c = finish(c, Duration::from_secs(120), "the centre", Some(&co_s));
     assert!(c.status.success(), "centre: {}", stderr(&c));
     assert!(r.status.success(), "robot host: {}", stderr(&r));
     assert_same_records(
@@ -767,8 +773,8 @@ fn stc_run_role_centre_drives_the_python_robot_like_the_rust_plant() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let r = finish(robot, Duration::from_secs(120), "robot.py");
-    let c = finish(centre, Duration::from_secs(120), "the centre");
+    let r = finish(robot, Duration::from_secs(120), "robot.py", None);
+    let c = finish(centre, Duration::from_secs(120), "the centre", Some(&out_s));
     assert!(c.status.success(), "centre: {}", stderr(&c));
     assert_eq!(r.status.code(), Some(0), "robot.py: {}", stderr(&r));
     let py: Value = serde_json::from_slice(&c.stdout).unwrap();

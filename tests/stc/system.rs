@@ -254,7 +254,10 @@ fn wait_for_launcher(
     wait_or_describe(launcher, limit, Some(out))
 }
 
-fn wait_or_describe(
+/// `child`'s exit status within `limit`; else it is killed, and with `out` (the run's output
+/// folder) so is every process whose command line names it, and the error says where each
+/// thread of those waited.
+pub(crate) fn wait_or_describe(
     child: &mut Child,
     limit: Duration,
     out: Option<&str>,
