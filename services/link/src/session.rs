@@ -405,19 +405,19 @@ impl PeerWatch {
     }
 
     /// Waits until the watched token is alive, at most `timeout`: false if it was not seen
-    /// alive by then. A watch declared after the peer went sees neither its token nor its
-    /// going, so a peer that must be there is checked with this once.
+    /// alive by then, or was seen going first. A watch declared after the peer went sees
+    /// neither its token nor its going, so a peer that must be there is checked with this once.
     pub fn wait_alive(&self, timeout: Duration) -> bool {
-        let deadline = Instant::now() + timeout;
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match self.recv_timeout(left) {
-                Some(PeerEvent::Alive(_)) => return true,
-                Some(PeerEvent::Gone(_)) => continue,
-                None => return false,
-            }
-        }
+        first_seen_alive(&self.rx, timeout)
     }
+}
+
+/// Whether the first event within `timeout` says alive. A going is final: Zenoh hands a new
+/// watch the tokens it already knew from a task of its own, so a token that goes just as the
+/// watch is declared can be reported gone and then, stale, alive (seen under load: a robot
+/// host that took the stale report for the centre and waited for its run forever).
+fn first_seen_alive(events: &Receiver<PeerEvent>, timeout: Duration) -> bool {
+    matches!(events.recv_timeout(timeout), Ok(PeerEvent::Alive(_)))
 }
 
 /// An open link.
@@ -925,6 +925,22 @@ mod tests {
         }
         let e = Endpoint::listen("tcp/localhost:7447").unwrap_err();
         assert!(e.to_string().contains("IP address"), "{e}");
+    }
+
+    #[test]
+    fn a_peer_reported_gone_before_alive_is_not_alive() {
+        let seen = |events: &[PeerEvent]| {
+            let (tx, rx) = mpsc::channel();
+            for e in events {
+                tx.send(e.clone()).unwrap();
+            }
+            first_seen_alive(&rx, Duration::from_millis(10))
+        };
+        let key = || "stc/link/alive/centre".to_string();
+        // Gone, then the stale report of the token the watch was declared with.
+        assert!(!seen(&[PeerEvent::Gone(key()), PeerEvent::Alive(key())]));
+        assert!(seen(&[PeerEvent::Alive(key()), PeerEvent::Gone(key())]));
+        assert!(!seen(&[]), "nothing seen");
     }
 
     #[test]

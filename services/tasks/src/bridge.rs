@@ -448,11 +448,11 @@ impl BridgeTask {
             }
         };
         // The peer answered the handshake moments ago; had it gone since, before its token
-        // was watched, its going would never be seen and this host would wait for the run
-        // forever (seen: a centre that refused another robot host's claim and ended).
+        // was watched or as it was, its going would never be seen and this host would wait for
+        // the run forever (seen: a centre that refused another robot host's claim and ended).
         if !peers.iter().all(|w| w.wait_alive(timeout)) {
             bail!(
-                "{peer_name} is not on the link (no liveliness within {:.0} s of the handshake)",
+                "{peer_name} is not on the link (not seen alive within {:.0} s of the handshake)",
                 timeout.as_secs_f64()
             );
         }
