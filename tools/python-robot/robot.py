@@ -292,13 +292,18 @@ class Robot:
         self.token = s.liveliness().declare_token(self.keys["alive"])
         self.pubs = {name: Publisher(s, self.keys[name], NO_ROBOT if name == "hello" else self.robot)
                      for name in ("hello", "uplink", "ground_truth", "status", "receipt", "clock_out")}
+        # Every callback runs on Zenoh's receiving thread (not indirect: a Python thread per
+        # subscriber), so the inbox holds the centre's frames and its going in the order they
+        # came: its Stop before its liveliness token's end.
+        def direct(f):
+            return zenoh.handlers.Callback(f, indirect=False)
         self.subs = [
-            s.declare_subscriber(self.keys[name], self._queue(name))
+            s.declare_subscriber(self.keys[name], direct(self._queue(name)))
             for name in ("welcome", "control", "downlink")
         ]
-        self.subs.append(s.declare_subscriber(self.keys["clock_in"], self._on_clock))
+        self.subs.append(s.declare_subscriber(self.keys["clock_in"], direct(self._on_clock)))
         self.subs.append(s.liveliness().declare_subscriber(
-            self.keys["alive_centre"], self._on_centre_liveliness, history=True))
+            self.keys["alive_centre"], direct(self._on_centre_liveliness), history=True))
 
     def _queue(self, name):
         def on_sample(sample):
