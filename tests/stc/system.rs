@@ -639,9 +639,11 @@ fn a_silent_remote_centre_makes_the_plant_stop_the_robot() {
     assert!(run["updates"].as_u64().unwrap() >= 3, "{run}");
 }
 
-/// A sim run long enough (36 000 updates, ~1 s of loop on an idle 2-core machine) to kill a
-/// service in the middle of it once [`wait_for_progress`] has seen its loop run.
-const LONG_RUN: [&str; 4] = ["--preset", "paper-experiment", "--trigger", "periodic:0.002"];
+/// A sim run long enough to kill a service in the middle of it once [`wait_for_progress`] has
+/// seen its loop run: 7 200 updates, ~0.3 s of loop on an idle 2-core machine. Its trace (6.3
+/// MB, mostly the 1 kHz ground truth) grows with simulated time, so the 256 KiB of progress
+/// come ~3 s into its 72 s.
+const LONG_RUN: [&str; 4] = ["--preset", "paper-experiment", "--trigger", "periodic:0.01"];
 
 /// Returns once the run writing into `out` is in its loop: its trace has grown by 256 KiB
 /// since first seen (a few hundred updates). Killing on progress rather than after a fixed
