@@ -240,7 +240,7 @@ impl PlotData {
 }
 
 /// At most `max` evenly spread items of `items` (first and last kept).
-fn thin<T: Copy>(items: &[T], max: usize) -> Vec<T> {
+pub fn thin<T: Copy>(items: &[T], max: usize) -> Vec<T> {
     if items.len() <= max || max < 2 {
         return items.to_vec();
     }
@@ -986,7 +986,7 @@ pub fn traced_plot_data(spec: &RunSpec) -> anyhow::Result<PlotData> {
 }
 
 /// Colours of the lines of a figure with one line per series, in order.
-const SERIES: [RGBColor; 8] = [
+pub const SERIES: [RGBColor; 8] = [
     RGBColor(31, 90, 200),
     RGBColor(215, 40, 40),
     RGBColor(20, 150, 60),
@@ -1102,68 +1102,4 @@ pub fn write_lines_png(
     root.present()
         .map_err(err)
         .with_context(|| format!("cannot write {}", path.display()))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn thinning_keeps_the_ends_and_the_count() {
-        let v: Vec<u32> = (0..10_000).collect();
-        let t = thin(&v, 100);
-        assert_eq!(t.len(), 100);
-        assert_eq!((t[0], t[99]), (0, 9_999));
-        assert_eq!(thin(&v[..5], 100).len(), 5);
-    }
-
-    #[test]
-    fn a_line_figure_is_a_png_with_its_lines_drawn() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("lines.png");
-        let series = [
-            LineData {
-                label: "a".into(),
-                points: vec![(1.0, 0.01), (2.0, 0.02), (4.0, 0.5)],
-            },
-            LineData {
-                label: "b".into(),
-                points: vec![(1.0, 1e-4), (8.0, 0.0), (16.0, 1e-3)],
-            },
-        ];
-        write_lines_png(&path, (640, 480), "t", "N", "y", &series).unwrap();
-        let img = image::open(&path).unwrap().to_rgb8();
-        assert_eq!(img.dimensions(), (640, 480));
-        // The first series' colour is on the figure.
-        let c = SERIES[0];
-        assert!(img.pixels().any(|p| p.0 == [c.0, c.1, c.2]));
-    }
-
-    #[test]
-    fn slugs_are_file_name_friendly() {
-        assert_eq!(slug("periodic:0.1"), "periodic-0.1");
-        assert_eq!(slug("lyapunov(V0=0.01)"), "lyapunov-V0-0.01");
-        assert_eq!(slug("error:0.25"), "error-0.25");
-    }
-
-    #[test]
-    fn measured_velocities_match_the_held_command_on_a_straight_stretch() {
-        let spec = stc_core::preset("paper-reach")
-            .unwrap()
-            .with_trigger("periodic:1")
-            .unwrap()
-            .compile()
-            .unwrap();
-        let data = traced_plot_data(&spec).unwrap();
-        let m = data.measured_velocities();
-        // Inside an interval the finite difference of exact arcs is the held command.
-        let (i, s) = (500, &data.samples[500]);
-        assert!(
-            (m[i].1 - s.v_cmd).abs() < 1e-6 * (1.0 + s.v_cmd.abs()),
-            "{:?} {:?}",
-            m[i],
-            s
-        );
-        assert!((m[i].2 - s.w_cmd).abs() < 1e-6 * (1.0 + s.w_cmd.abs()));
-    }
 }
