@@ -9,8 +9,7 @@
 //! consumer's event loop).
 //!
 //! Why this file is long: the Zenoh session wrapper (connect, subscribe, publish, liveliness,
-//! handshake, clock exchange) is one type; its two-link tests over 127.0.0.1 are a sixth of the
-//! file.
+//! handshake, clock exchange) is one type.
 
 use std::net::{IpAddr, SocketAddr};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -416,7 +415,9 @@ impl PeerWatch {
 /// watch the tokens it already knew from a task of its own, so a token that goes just as the
 /// watch is declared can be reported gone and then, stale, alive (seen under load: a robot
 /// host that took the stale report for the centre and waited for its run forever).
-fn first_seen_alive(events: &Receiver<PeerEvent>, timeout: Duration) -> bool {
+// Public for tests/crates/link/session.rs.
+#[doc(hidden)]
+pub fn first_seen_alive(events: &Receiver<PeerEvent>, timeout: Duration) -> bool {
     matches!(events.recv_timeout(timeout), Ok(PeerEvent::Alive(_)))
 }
 
@@ -888,71 +889,5 @@ impl Drop for ClockExchange {
         if let Some(t) = self.pinger.take() {
             let _ = t.join();
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn endpoints_are_validated() {
-        assert_eq!(
-            Endpoint::listen("tcp/0.0.0.0:7447").unwrap().locator(),
-            "tcp/0.0.0.0:7447"
-        );
-        assert!(Endpoint::listen("tcp/[::]:7447").is_ok());
-        assert!(Endpoint::connect("tcp/robot-1.local:7447").is_ok());
-        assert!(Endpoint::connect("tcp/[::1]:1").is_ok());
-        let bad = [
-            ("udp/127.0.0.1:7447", "only TCP"),
-            ("quic/127.0.0.1:7447", "only TCP"),
-            ("127.0.0.1:7447", "only TCP"),
-            ("tcp/127.0.0.1", "missing :PORT"),
-            ("tcp/127.0.0.1:0", "PORT"),
-            ("tcp/127.0.0.1:70000", "PORT"),
-            ("tcp/127.0.0.1:x", "PORT"),
-            ("tcp/:7447", "missing HOST"),
-            ("tcp/::1:7447", "brackets"),
-            ("tcp/[nope]:7447", "IPv6"),
-            ("tcp/127.0.0.1:7447?prio=1", "no path"),
-            ("tcp/127.0.0.1:7447#iface=lo", "no path"),
-            ("tcp/host_name:7447", "HOST"),
-        ];
-        for (s, why) in bad {
-            let e = Endpoint::connect(s).unwrap_err();
-            assert!(e.to_string().contains(why), "{s}: {e}");
-        }
-        let e = Endpoint::listen("tcp/localhost:7447").unwrap_err();
-        assert!(e.to_string().contains("IP address"), "{e}");
-    }
-
-    #[test]
-    fn a_peer_reported_gone_before_alive_is_not_alive() {
-        let seen = |events: &[PeerEvent]| {
-            let (tx, rx) = mpsc::channel();
-            for e in events {
-                tx.send(e.clone()).unwrap();
-            }
-            first_seen_alive(&rx, Duration::from_millis(10))
-        };
-        let key = || "stc/link/alive/centre".to_string();
-        // Gone, then the stale report of the token the watch was declared with.
-        assert!(!seen(&[PeerEvent::Gone(key()), PeerEvent::Alive(key())]));
-        assert!(seen(&[PeerEvent::Alive(key()), PeerEvent::Gone(key())]));
-        assert!(!seen(&[]), "nothing seen");
-    }
-
-    #[test]
-    fn the_zenoh_config_is_tcp_only_without_scouting() {
-        let cfg = LinkConfig::new(Endpoint::connect("tcp/127.0.0.1:7447").unwrap());
-        let z = cfg.zenoh_config().unwrap();
-        let text = format!("{z}");
-        assert!(text.contains("tcp/127.0.0.1:7447"), "{text}");
-        assert_eq!(z.get_json("scouting/multicast/enabled").unwrap(), "false");
-        assert_eq!(z.get_json("scouting/gossip/enabled").unwrap(), "false");
-        assert_eq!(z.get_json("connect/exit_on_failure").unwrap(), "true");
-        assert_eq!(z.get_json("listen/endpoints").unwrap(), "[]");
-        assert_eq!(z.get_json("transport/link/tx/lease").unwrap(), "2000");
     }
 }
