@@ -2,7 +2,7 @@
 //! the updates so far, the latest counters) and logs the messages on the SDK's channels.
 //!
 //! Why this file is long: the viewer's feed: every Foxglove channel and the page's state, built
-//! from one event stream; its tests follow.
+//! from one event stream.
 
 use std::collections::VecDeque;
 use std::sync::atomic::Ordering;
@@ -34,7 +34,7 @@ fn seconds(t_ns: i64) -> f64 {
 }
 
 /// Foxglove's timestamp of a run time; negative times are clamped to 0 (Foxglove has none).
-fn timestamp(t_ns: i64) -> Timestamp {
+pub fn timestamp(t_ns: i64) -> Timestamp {
     let t = t_ns.max(0);
     let sec = u32::try_from(t / 1_000_000_000).unwrap_or(u32::MAX);
     Timestamp::new(sec, (t % 1_000_000_000) as u32)
@@ -59,7 +59,7 @@ fn pose3(p: Planar) -> Pose {
 
 /// Robot `i`'s colour, the same as the page's (`robotColour` in viewer.js): hue `i·137.508°`,
 /// saturation 70 %, lightness 45 %.
-pub(crate) fn robot_colour(robot: u32) -> Color {
+pub fn robot_colour(robot: u32) -> Color {
     let h = (f64::from(robot) * 137.508).rem_euclid(360.0) / 360.0;
     let (s, l) = (0.7, 0.45);
     let q = if l < 0.5 { l * (1.0 + s) } else { l + s - l * s };
@@ -122,9 +122,11 @@ impl<T: Serialize + JsonSchema> JsonChannel<T> {
 /// A path thinned to at most `cap` points: a point is kept when it is at least `step` from the
 /// last kept one; when full, every other point is dropped and `step` doubles.
 #[derive(Debug)]
-struct Decimated {
-    points: Vec<[f64; 2]>,
-    step: f64,
+pub struct Decimated {
+    /// The points kept, in order.
+    pub points: Vec<[f64; 2]>,
+    /// The least distance between kept points (m).
+    pub step: f64,
     cap: usize,
     /// Points published so far; reset to 0 (publish whole) when the points were thinned.
     published: usize,
@@ -132,7 +134,8 @@ struct Decimated {
 }
 
 impl Decimated {
-    fn new(cap: usize) -> Self {
+    /// An empty path of at most `cap` points (at least 4).
+    pub fn new(cap: usize) -> Self {
         Self {
             points: Vec::new(),
             step: 0.005,
@@ -142,7 +145,8 @@ impl Decimated {
         }
     }
 
-    fn push(&mut self, x: f64, y: f64) {
+    /// Adds a point, unless it is within `step` of the last one kept.
+    pub fn push(&mut self, x: f64, y: f64) {
         if let Some(&[lx, ly]) = self.points.last() {
             if (x - lx).hypot(y - ly) < self.step {
                 return;
@@ -166,7 +170,7 @@ impl Decimated {
     }
 
     /// The points not published yet, and whether they are the whole path.
-    fn take_new(&mut self) -> (bool, Vec<[f64; 2]>) {
+    pub fn take_new(&mut self) -> (bool, Vec<[f64; 2]>) {
         let whole = self.whole;
         let new = self.points[self.published..].to_vec();
         self.published = self.points.len();
@@ -654,62 +658,5 @@ fn update_entity(u: &UpdateMessage) -> SceneEntity {
             color: Some(robot_colour(u.robot)),
         }],
         ..Default::default()
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn decimated_path_stays_bounded_and_keeps_its_ends() {
-        let mut d = Decimated::new(100);
-        for i in 0..10_000 {
-            let t = f64::from(i) * 0.01;
-            d.push(t.cos() * 2.0, t.sin() * 2.0);
-        }
-        assert!(d.points.len() <= 100, "{}", d.points.len());
-        assert!(d.points.len() >= 50, "{}", d.points.len());
-        assert_eq!(d.points[0], [2.0, 0.0]);
-        let t = 9999.0 * 0.01_f64;
-        let last = d.points.last().unwrap();
-        assert!((last[0] - t.cos() * 2.0).hypot(last[1] - t.sin() * 2.0) <= d.step);
-    }
-
-    #[test]
-    fn decimated_path_publishes_increments_then_whole_after_thinning() {
-        let mut d = Decimated::new(8);
-        d.push(0.0, 0.0);
-        d.push(1.0, 0.0);
-        assert_eq!(d.take_new(), (true, vec![[0.0, 0.0], [1.0, 0.0]]));
-        d.push(2.0, 0.0);
-        assert_eq!(d.take_new(), (false, vec![[2.0, 0.0]]));
-        assert_eq!(d.take_new(), (false, vec![]));
-        for i in 3..20 {
-            d.push(f64::from(i), 0.0);
-        }
-        let (whole, points) = d.take_new();
-        assert!(whole);
-        assert_eq!(points, d.points);
-    }
-
-    #[test]
-    fn colours_are_valid_and_distinct() {
-        let a = robot_colour(0);
-        let b = robot_colour(1);
-        for c in [a, b] {
-            for v in [c.r, c.g, c.b] {
-                assert!((0.0..=1.0).contains(&v), "{c:?}");
-            }
-        }
-        assert_ne!((a.r, a.g, a.b), (b.r, b.g, b.b));
-    }
-
-    #[test]
-    fn timestamps_split_and_clamp() {
-        let t = timestamp(1_500_000_001);
-        assert_eq!((t.sec(), t.nsec()), (1, 500_000_001));
-        let t = timestamp(-5);
-        assert_eq!((t.sec(), t.nsec()), (0, 0));
     }
 }

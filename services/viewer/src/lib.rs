@@ -46,7 +46,9 @@
 
 #![warn(missing_docs)]
 
-mod feed;
+// Public for tests/crates/viewer/feed.rs.
+#[doc(hidden)]
+pub mod feed;
 mod front;
 pub mod messages;
 
