@@ -5,6 +5,7 @@
 
 mod core;
 mod experiments;
+mod launcher;
 mod link;
 mod runtime;
 mod tasks;
