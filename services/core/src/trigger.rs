@@ -5,8 +5,7 @@
 //! the first instant the rule fires: a scan at `scan_step`, then bisection to `resolution`.
 //!
 //! Why this file is long: every rule's condition, its self-triggered prediction and the guards
-//! stay together so that the simulator, the scheduler and the experiments share one definition;
-//! half the file is the sign tests and the brute-force proptests of each rule.
+//! stay together so that the simulator, the scheduler and the experiments share one definition.
 
 use crate::kinematics::{arc_with_heading, distance, wrap_angle, ArcPoint, ArcWalk, Pose, Velocity};
 use crate::laws::{
@@ -425,12 +424,14 @@ impl Trajectory for ServoTrajectory {
 
 /// What a rule's condition knows besides the point and the reference there: the controller,
 /// the phase, the command held and V at the update.
-struct Context<'a> {
-    cfg: &'a ControllerConfig,
-    ctx: PhaseContext,
-    u: Velocity,
+// Public for tests/crates/core/trigger_scans.rs.
+#[doc(hidden)]
+pub struct Context<'a> {
+    pub cfg: &'a ControllerConfig,
+    pub ctx: PhaseContext,
+    pub u: Velocity,
     /// V at the update (for the rules whose level depends on it).
-    v_k: f64,
+    pub v_k: f64,
 }
 
 /// The condition of a self-triggered rule at one instant.
@@ -547,8 +548,10 @@ impl Condition {
 
     /// The condition at a point of the predicted motion, the reference being `reference`
     /// there (walked along the plan in a scan, exact elsewhere).
+    // Public for tests/crates/core/trigger_scans.rs.
+    #[doc(hidden)]
     #[inline]
-    fn holds(&self, m: &Context, robot: ArcPoint, reference: &ReferencePoint) -> bool {
+    pub fn holds(&self, m: &Context, robot: ArcPoint, reference: &ReferencePoint) -> bool {
         let u = m.u;
         let state = &reference.state;
         let v_and_rate = || lyapunov_and_rate_at_point(m.cfg, m.ctx.phase, robot, reference, u);
@@ -636,8 +639,10 @@ fn stopped_reference_reached(
 /// the sign of α is that of `sin α`. So `V̇ = p + α q` and `V = ½λd² + ½α²` lie in known
 /// intervals. Only when an interval straddles its threshold (by more than a rounding slack
 /// far above the rounding of the exact evaluation) is α computed.
+// Public for tests/crates/core/trigger.rs.
+#[doc(hidden)]
 #[inline]
-fn approach_lyapunov_rule(
+pub fn approach_lyapunov_rule(
     cfg: &ControllerConfig,
     robot: ArcPoint,
     reference: &crate::laws::ReferenceState,
@@ -724,8 +729,10 @@ impl AlphaBracket {
 /// decide it (see [`approach_lyapunov_rule`]). With `Δv = v_k − K_v1 d cos α`,
 /// `g = (−Δv cos α, K_w1 α + r)` and `r = −w_k + K_v1 cos α sin α + Δv sin α / d`: α enters
 /// only through `K_w1 α`.
+// Public for tests/crates/core/trigger.rs.
+#[doc(hidden)]
 #[inline]
-fn approach_error_rule(
+pub fn approach_error_rule(
     cfg: &ControllerConfig,
     robot: ArcPoint,
     reference: &crate::laws::ReferenceState,
@@ -800,7 +807,7 @@ pub fn measurement_error_norm(
 
 /// `‖g‖` of the approach problem at error coordinates `e` (eq. 10 with eq. 19).
 #[inline]
-fn approach_error_norm(e: ErrorCoords, held: Velocity, law: Velocity) -> f64 {
+pub fn approach_error_norm(e: ErrorCoords, held: Velocity, law: Velocity) -> f64 {
     let a = approach_error_rate(e, held);
     let b = approach_error_rate(e, law);
     let g = [a[0] - b[0], a[1] - b[1]];
@@ -809,7 +816,7 @@ fn approach_error_norm(e: ErrorCoords, held: Velocity, law: Velocity) -> f64 {
 
 /// The distance below which an approach ends, for the arrival update: the arrival tolerance
 /// in approach mode, the switch distance under the supervisor.
-fn arrival_distance(cfg: &ControllerConfig) -> f64 {
+pub fn arrival_distance(cfg: &ControllerConfig) -> f64 {
     match cfg.mode {
         Mode::Supervised => cfg.switch_distance_m,
         Mode::Approach | Mode::Track => cfg.arrival_tolerance_m,
@@ -936,8 +943,12 @@ fn apply_guards(settings: &TriggerSettings, t_k: Nanos, raw: Prediction) -> Pred
     p
 }
 
+/// The prediction of a self-triggered rule's `condition` along `motion`, scanning every step
+/// (`skip_ahead` false) or skipping where V provably stays below V0.
+// Public for tests/crates/core/trigger_scans.rs.
+#[doc(hidden)]
 #[allow(clippy::too_many_arguments)]
-fn self_triggered<T: Trajectory>(
+pub fn self_triggered<T: Trajectory>(
     settings: &TriggerSettings,
     cfg: &ControllerConfig,
     plan: &Plan,
@@ -1077,7 +1088,9 @@ fn self_triggered<T: Trajectory>(
 /// never passes a piece's last look. The skipped points would have been looked at and found
 /// not to fire, and the scan resumes on the same grid, so the prediction is the full scan's
 /// (tested against it).
-struct QuietSkip {
+// Public for tests/crates/core/trigger_scans.rs.
+#[doc(hidden)]
+pub struct QuietSkip {
     v0: f64,
     velocity: Velocity,
     /// Looks to make before the next attempt, and the wait after a failed one.
@@ -1091,7 +1104,8 @@ impl QuietSkip {
     /// The longest window one bound covers (s).
     const WINDOW_S: f64 = 1.0;
 
-    fn new(v0: f64, velocity: Velocity) -> Self {
+    /// A skip that proves V below `v0` along an arc at `velocity`.
+    pub fn new(v0: f64, velocity: Velocity) -> Self {
         Self {
             v0,
             velocity,
@@ -1133,7 +1147,7 @@ impl QuietSkip {
     }
 
     /// A duration (s, at most `limit`) over which V stays below V0 from this point on, or 0.
-    fn quiet_for(
+    pub fn quiet_for(
         &self,
         cfg: &ControllerConfig,
         robot: ArcPoint,
@@ -1190,696 +1204,4 @@ fn bisect(mut lo: Nanos, mut hi: Nanos, resolution: Nanos, mut holds: impl FnMut
         }
     }
     hi
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::laws::{ApproachGains, TrackingGains};
-    use crate::supervisor::Supervisor;
-    use crate::time::NANOS_PER_SECOND;
-    use std::f64::consts::PI;
-
-    fn controller(mode: Mode) -> ControllerConfig {
-        ControllerConfig {
-            mode,
-            approach: ApproachGains {
-                lambda: 0.01,
-                k_v1: 0.1,
-                k_w1: 0.1,
-            },
-            tracking: TrackingGains { k_v2: 0.8, k_w2: 0.1 },
-            switch_distance_m: 1.0,
-            arrival_tolerance_m: 0.01,
-            command_limits: None,
-        }
-    }
-
-    fn settings(rule: Rule) -> TriggerSettings {
-        TriggerSettings {
-            rule,
-            plant_step: 1_000_000,
-            min_interval: None,
-            max_interval: None,
-            scan_step: 1_000_000,
-            resolution: 1_000,
-            horizon: 80 * NANOS_PER_SECOND,
-        }
-    }
-
-    #[test]
-    fn periodic_and_continuous_are_fixed_steps() {
-        let cfg = controller(Mode::Approach);
-        let plan = Plan::fixed(Pose::new(0.0, 0.0, 0.0));
-        let mut sup = Supervisor::new(cfg);
-        let start = Pose::new(-10.0, 0.0, PI);
-        let d = sup.decide(0, start, &plan);
-        let p = predict_next(
-            &settings(Rule::Periodic { period: 100_000_000 }),
-            &cfg,
-            &plan,
-            d.context,
-            0,
-            start,
-            d.u,
-        );
-        assert_eq!(
-            p,
-            Prediction {
-                next: 100_000_000,
-                reason: TriggerReason::Period
-            }
-        );
-        let c = predict_next(&settings(Rule::Continuous), &cfg, &plan, d.context, 0, start, d.u);
-        assert_eq!(c.next, 1_000_000);
-    }
-
-    #[test]
-    fn late_samples_keep_the_periodic_grid() {
-        let s = settings(Rule::Periodic { period: 10_000_000 });
-        // Every sample 0.4 ms late: the next one is still due on the grid, not 10 ms after.
-        let mut k = 0u64;
-        let mut t = 0;
-        while t < s.horizon {
-            let p = next_on_grid(&s, 0, k, t + 400_000).unwrap();
-            if p.next < s.horizon {
-                assert_eq!(p.reason, TriggerReason::Period);
-            } else {
-                assert_eq!(
-                    p.reason,
-                    TriggerReason::Horizon,
-                    "the last one ends at the horizon"
-                );
-            }
-            t = p.next;
-            k += 1;
-            if t < s.horizon {
-                assert_eq!(t, k as Nanos * 10_000_000, "update {k}");
-            }
-        }
-        assert_eq!(k, 8_000, "80 s at 10 ms");
-        // A sample later than a whole period: the next one is due at once.
-        assert_eq!(next_on_grid(&s, 0, 3, 55_000_000).unwrap().next, 55_000_001);
-        // The continuous rule's period is the plant step; a self-triggered rule has no grid.
-        assert_eq!(
-            next_on_grid(&settings(Rule::Continuous), 0, 4, 4_300_000)
-                .unwrap()
-                .next,
-            5_000_000
-        );
-        assert_eq!(
-            next_on_grid(&settings(Rule::Lyapunov { v0: 0.01 }), 0, 4, 0),
-            None
-        );
-        // On the grid it is exactly the prediction of lockstep.
-        let cfg = controller(Mode::Approach);
-        let plan = Plan::fixed(Pose::new(0.0, 0.0, 0.0));
-        let start = Pose::new(-10.0, 0.0, PI);
-        let d = Supervisor::new(cfg).decide(0, start, &plan);
-        let t_k = 70_000_000;
-        assert_eq!(
-            next_on_grid(&s, 0, 7, t_k),
-            Some(predict_next(&s, &cfg, &plan, d.context, t_k, start, d.u))
-        );
-    }
-
-    #[test]
-    fn lyapunov_prediction_is_the_first_instant_the_condition_holds() {
-        let cfg = controller(Mode::Approach);
-        let plan = Plan::fixed(Pose::new(0.0, 0.0, 0.0));
-        let mut sup = Supervisor::new(cfg);
-        let start = Pose::new(-10.0, 3.0, 0.5);
-        let d = sup.decide(0, start, &plan);
-        let s = settings(Rule::Lyapunov { v0: 0.01 });
-        let p = predict_next(&s, &cfg, &plan, d.context, 0, start, d.u);
-        assert!(p.next > 0 && p.next < s.horizon, "{p:?}");
-        // Brute force at 1 µs: the condition is false everywhere before, true right at it.
-        let cond = Condition::Lyapunov { v0: 0.01 };
-        let holds = |t: Nanos| {
-            let pose = crate::kinematics::arc(start, d.u, to_seconds(t));
-            cond.holds_plain(&cfg, &plan, d.context, 0.0, t, pose, d.u)
-        };
-        assert!(holds(p.next) || p.reason == TriggerReason::Arrival);
-        let mut t = 1_000;
-        while t < p.next - 1_000 {
-            assert!(!holds(t), "fires earlier at {t}");
-            t += 1_000;
-        }
-    }
-
-    #[test]
-    fn guards_clamp_and_say_so() {
-        let mut s = settings(Rule::Periodic {
-            period: 5 * NANOS_PER_SECOND,
-        });
-        s.max_interval = Some(NANOS_PER_SECOND);
-        let cfg = controller(Mode::Approach);
-        let plan = Plan::fixed(Pose::new(0.0, 0.0, 0.0));
-        let ctx = PhaseContext {
-            phase: Phase::Approaching,
-            reference_epoch: 0,
-        };
-        let p = predict_next(&s, &cfg, &plan, ctx, 0, Pose::new(1.0, 0.0, 0.0), Velocity::ZERO);
-        assert_eq!(
-            p,
-            Prediction {
-                next: NANOS_PER_SECOND,
-                reason: TriggerReason::Heartbeat
-            }
-        );
-        s.max_interval = None;
-        s.rule = Rule::Periodic { period: 10 };
-        s.min_interval = Some(1_000);
-        let p = predict_next(&s, &cfg, &plan, ctx, 0, Pose::new(1.0, 0.0, 0.0), Velocity::ZERO);
-        assert_eq!(
-            p,
-            Prediction {
-                next: 1_000,
-                reason: TriggerReason::ZenoGuard
-            }
-        );
-        s.min_interval = None;
-        s.rule = Rule::Periodic {
-            period: 100 * NANOS_PER_SECOND,
-        };
-        let p = predict_next(&s, &cfg, &plan, ctx, 0, Pose::new(1.0, 0.0, 0.0), Velocity::ZERO);
-        assert_eq!(
-            p,
-            Prediction {
-                next: s.horizon,
-                reason: TriggerReason::Horizon
-            }
-        );
-    }
-
-    #[test]
-    fn a_settled_robot_predicts_the_horizon_without_scanning() {
-        let cfg = controller(Mode::Approach);
-        let plan = Plan::fixed(Pose::new(0.0, 0.0, 0.0));
-        let ctx = PhaseContext {
-            phase: Phase::Approaching,
-            reference_epoch: 0,
-        };
-        let mut s = settings(Rule::Lyapunov { v0: 0.01 });
-        s.horizon = 800 * NANOS_PER_SECOND;
-        let p = predict_next(
-            &s,
-            &cfg,
-            &plan,
-            ctx,
-            0,
-            Pose::new(0.005, 0.0, 0.0),
-            Velocity::ZERO,
-        );
-        assert_eq!(p.reason, TriggerReason::Horizon);
-    }
-
-    proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4000))]
-        /// The bounded evaluation of the approach Lyapunov rule decides exactly as V and V̇
-        /// evaluated with α do, in particular near both thresholds: `w` drawn around the
-        /// value that makes V̇ = 0, `V0` around V.
-        #[test]
-        fn bounded_approach_rule_decides_as_the_exact_one(
-            x in -20.0..20.0f64, y in -20.0..20.0f64, th in -PI..PI,
-            v in -2.0..2.0f64, w in -2.0..2.0f64, rate_zero in proptest::bool::ANY,
-            dw in -1e-2..1e-2f64, dv0 in -0.2..0.2f64,
-        ) {
-            let cfg = controller(Mode::Approach);
-            let g = cfg.approach;
-            let reference = crate::laws::ReferenceState { pose: Pose::new(0.0, 0.0, 0.0), velocity: Velocity::ZERO };
-            let robot = ArcPoint::of(Pose::new(x, y, th));
-            let e = error_coords(robot.pose, reference.pose, cfg.arrival_tolerance_m);
-            let w = if rate_zero && e.alpha != 0.0 {
-                // V̇ = −λ d v cos α + α (−w + v sin α / d) = 0, then nudged.
-                v * e.sin_alpha / e.d - g.lambda * e.d * v * e.cos_alpha / e.alpha + dw
-            } else {
-                w
-            };
-            let u = Velocity::new(v, w);
-            let v_at = approach_lyapunov(&g, e);
-            let v0 = v_at * (1.0 + dv0);
-            let exact = approach_lyapunov_rate(&g, e, u) >= 0.0 && v_at >= v0;
-            proptest::prop_assert_eq!(approach_lyapunov_rule(&cfg, robot, &reference, u, v0), exact);
-        }
-    }
-
-    proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4000))]
-        /// The same for the error rule: thresholds drawn around ‖g‖.
-        #[test]
-        fn bounded_approach_error_rule_decides_as_the_exact_one(
-            x in -20.0..20.0f64, y in -20.0..20.0f64, th in -PI..PI,
-            v in -2.0..2.0f64, w in -2.0..2.0f64, dthr in -0.05..0.05f64, law_like in proptest::bool::ANY,
-        ) {
-            let cfg = controller(Mode::Approach);
-            let reference = crate::laws::ReferenceState { pose: Pose::new(0.0, 0.0, 0.0), velocity: Velocity::ZERO };
-            let robot = ArcPoint::of(Pose::new(x, y, th));
-            let e = error_coords(robot.pose, reference.pose, cfg.arrival_tolerance_m);
-            let k = approach_control(&cfg.approach, e, cfg.arrival_tolerance_m);
-            // A held input near the law's own (small ‖g‖) or anywhere.
-            let u = if law_like { Velocity::new(k.v + v * 1e-2, k.w + w * 1e-2) } else { Velocity::new(v, w) };
-            let norm = approach_error_norm(e, u, k);
-            let threshold = norm * (1.0 + dthr);
-            proptest::prop_assert_eq!(approach_error_rule(&cfg, robot, &reference, u, threshold), norm > threshold);
-        }
-    }
-
-    // ---- The rules built on rule (9): their conditions, and their predictions against a
-    // ---- brute-force 1 ms scan of the same condition.
-
-    /// An approach state with its law `K(ξ)` and `W = −V̇(ξ, K)`: a held command `c·K`
-    /// has `V̇ = −c·W` (the approach `V̇` is linear in the input).
-    fn approach_state() -> (ControllerConfig, Plan, PhaseContext, Pose, Velocity, f64) {
-        let cfg = controller(Mode::Approach);
-        let plan = Plan::fixed(Pose::new(0.0, 0.0, 0.0));
-        let ctx = PhaseContext {
-            phase: Phase::Approaching,
-            reference_epoch: 0,
-        };
-        let robot = Pose::new(-6.0, 2.0, 0.4);
-        let reference = ctx.reference(&plan, 0);
-        let k = control_law(&cfg, ctx.phase, robot, &reference);
-        let (_, law_rate) = lyapunov_and_rate_at(&cfg, ctx.phase, robot, &reference, k);
-        assert!(law_rate < 0.0);
-        (cfg, plan, ctx, robot, k, -law_rate)
-    }
-
-    fn scaled(u: Velocity, c: f64) -> Velocity {
-        Velocity::new(c * u.v, c * u.w)
-    }
-
-    #[test]
-    fn decay_fires_when_the_held_command_keeps_less_than_sigma_of_the_laws_decay() {
-        let (cfg, plan, ctx, robot, k, w) = approach_state();
-        let decay = Condition::Decay { sigma: 0.5, v0: 0.01 };
-        let holds = |c: f64| decay.holds_plain(&cfg, &plan, ctx, 0.0, 0, robot, scaled(k, c));
-        // V̇ = −0.3 W ≥ −0.5 W: too little decay left. V̇ = −0.7 W: enough. A rule written
-        // with the inequality the wrong way round would swap the two.
-        assert!(holds(0.3));
-        assert!(!holds(0.7));
-        assert!(!holds(1.0), "the law's own command never fires");
-        assert!(holds(-0.2), "a command that raises V fires");
-        let (_, rate) =
-            lyapunov_and_rate_at(&cfg, ctx.phase, robot, &ctx.reference(&plan, 0), scaled(k, 0.3));
-        assert!((rate + 0.3 * w).abs() < 1e-12 * w);
-        // σ = 0 is rule (9).
-        let zero = Condition::Decay { sigma: 0.0, v0: 0.01 };
-        let nine = Condition::Lyapunov { v0: 0.01 };
-        for c in [-0.5, -1e-9, 0.0, 1e-9, 0.5, 1.0, 2.0] {
-            let u = scaled(k, c);
-            assert_eq!(
-                zero.holds_plain(&cfg, &plan, ctx, 0.0, 0, robot, u),
-                nine.holds_plain(&cfg, &plan, ctx, 0.0, 0, robot, u),
-                "c = {c}"
-            );
-        }
-        // Inside D_V0 nothing fires.
-        let high = Condition::Decay { sigma: 0.5, v0: 1e6 };
-        assert!(!high.holds_plain(&cfg, &plan, ctx, 0.0, 0, robot, scaled(k, -1.0)));
-    }
-
-    #[test]
-    fn iss_fires_on_either_side_of_the_laws_decay_beyond_its_margin() {
-        let (cfg, plan, ctx, robot, k, w) = approach_state();
-        let iss = |gamma: f64| Condition::Iss {
-            sigma: 0.5,
-            gamma,
-            v0: 0.01,
-        };
-        let holds =
-            |gamma: f64, c: f64| iss(gamma).holds_plain(&cfg, &plan, ctx, 0.0, 0, robot, scaled(k, c));
-        // |V̇ − V̇_K| = |1 − c|·W against (1 − σ)·W = 0.5 W.
-        assert!(holds(0.0, 0.3), "too weak");
-        assert!(!holds(0.0, 0.7));
-        assert!(!holds(0.0, 1.0));
-        assert!(!holds(0.0, 1.3));
-        assert!(
-            holds(0.0, 1.8),
-            "too strong: decays V 1.8 times as fast as the law"
-        );
-        // γ widens the band on both sides by an absolute rate.
-        assert!(!holds(0.5 * w, 0.3));
-        assert!(!holds(0.5 * w, 1.8));
-        assert!(holds(0.5 * w, -0.2));
-    }
-
-    #[test]
-    fn level_fires_when_v_climbs_above_rho_times_its_value_at_the_update() {
-        let (cfg, plan, ctx, robot, k, _) = approach_state();
-        let reference = ctx.reference(&plan, 0);
-        let (v, _) = lyapunov_and_rate_at(&cfg, ctx.phase, robot, &reference, k);
-        let level = Condition::Level { rho: 2.0, v0: 0.01 };
-        // The law's command decays V: only the level can fire.
-        assert!(
-            level.holds_plain(&cfg, &plan, ctx, 0.4 * v, 0, robot, k),
-            "V > 2·V(t_k)"
-        );
-        assert!(
-            !level.holds_plain(&cfg, &plan, ctx, 0.6 * v, 0, robot, k),
-            "V < 2·V(t_k)"
-        );
-        // Rule (9)'s part: a command that raises V fires whatever the level.
-        assert!(level.holds_plain(&cfg, &plan, ctx, 10.0 * v, 0, robot, scaled(k, -1.0)));
-    }
-
-    #[test]
-    fn the_decay_rules_take_a_stopped_reference_as_reached_within_the_v0_disc() {
-        let cfg = controller(Mode::Track);
-        let plan = Plan::fixed(Pose::new(0.0, 0.0, 0.0));
-        let ctx = PhaseContext {
-            phase: Phase::Tracking,
-            reference_epoch: 0,
-        };
-        // 5 cm from a stopped reference, facing away: V ≈ 2 from the heading term alone.
-        let robot = Pose::new(0.05, 0.0, 0.0);
-        let u = Velocity::new(0.0, 0.3);
-        let reference = ctx.reference(&plan, 0);
-        let (v, _) = lyapunov_and_rate_at(&cfg, ctx.phase, robot, &reference, u);
-        assert!(v > 1.9);
-        for c in [
-            Condition::Decay { sigma: 0.5, v0: 0.01 },
-            Condition::Iss {
-                sigma: 0.5,
-                gamma: 0.0,
-                v0: 0.01,
-            },
-            Condition::Level { rho: 1.0, v0: 0.01 },
-        ] {
-            // ½·0.05² = 0.00125 < V0 = 0.01: reached.
-            assert!(!c.holds_plain(&cfg, &plan, ctx, 0.0, 0, robot, u), "{c:?}");
-            // 0.5 m away (½·0.25 > V0): the condition applies again.
-            let far = Pose::new(0.5, 0.0, 0.0);
-            assert!(
-                c.holds_plain(&cfg, &plan, ctx, 0.0, 0, far, Velocity::new(0.3, 0.0)),
-                "{c:?}"
-            );
-        }
-        // Rule (9) is the paper's, unchanged.
-        assert!(Condition::Lyapunov { v0: 0.01 }.holds_plain(
-            &cfg,
-            &plan,
-            ctx,
-            0.0,
-            0,
-            robot,
-            Velocity::new(0.3, 0.0)
-        ));
-    }
-
-    #[test]
-    fn a_robot_with_acceleration_limits_gets_its_arrival_update_where_it_can_still_slow_down() {
-        use crate::realism::{Limits, ServoModel};
-        let cfg = controller(Mode::Supervised);
-        let plan = Plan::fixed(Pose::new(0.0, 0.0, 0.0));
-        let ctx = PhaseContext {
-            phase: Phase::Approaching,
-            reference_epoch: 0,
-        };
-        let start = Pose::new(-20.0, 0.0, 0.0);
-        let u = Velocity::new(1.2, 0.0);
-        let s = settings(Rule::Lyapunov { v0: 0.01 });
-        let ideal = predict_along(&s, &cfg, &plan, ctx, 0, u, &mut ArcTrajectory::new(0, start, u));
-        let model = ServoModel {
-            limits: Some(Limits::P3DX),
-            time_constant_s: Some(0.1),
-        };
-        let mut servo = ServoTrajectory::new(model, 0, start, u, u, 1_000_000);
-        let p = predict_along(&s, &cfg, &plan, ctx, 0, u, &mut servo);
-        assert_eq!(
-            (ideal.reason, p.reason),
-            (TriggerReason::Arrival, TriggerReason::Arrival)
-        );
-        // Ideal: at the switch circle, 19 m on at 1.2 m/s. Servo: where 1 m + the distance to
-        // slow from 1.2 to K_v1·1 m = 0.1 m/s at 0.3 m/s² remains.
-        assert!((to_seconds(ideal.next) - 19.0 / 1.2).abs() < 1e-5, "{ideal:?}");
-        let braking = (1.2f64 * 1.2 - 0.1 * 0.1) / (2.0 * 0.3);
-        let at = servo.at(p.next).pose;
-        assert!(
-            (distance(at, plan.start()) - (1.0 + braking)).abs() < 1e-5,
-            "{at:?}"
-        );
-    }
-
-    /// A plan of one constant segment, so that the scan restarts nowhere before the horizon.
-    fn one_arc(v_r: f64, w_r: f64) -> Plan {
-        Plan::new(
-            Pose::new(0.0, 0.0, 0.3),
-            vec![crate::plan::Segment {
-                duration: 100 * NANOS_PER_SECOND,
-                velocity: Velocity::new(v_r, w_r),
-            }],
-        )
-    }
-
-    /// The first instant of the 1 ms grid after `t_k` where `fires` holds, by looking at
-    /// every grid point.
-    fn brute_force(t_k: Nanos, horizon: Nanos, mut fires: impl FnMut(Nanos) -> bool) -> Option<Nanos> {
-        (1..)
-            .map(|j| t_k + j * 1_000_000)
-            .take_while(|t| *t < horizon)
-            .find(|t| fires(*t))
-    }
-
-    fn assert_matches_brute_force(p: Prediction, t_k: Nanos, horizon: Nanos, first: Option<Nanos>) {
-        match first {
-            Some(t) => assert!(
-                p.next > t - 1_000_000 && p.next <= t,
-                "prediction {p:?}, brute force first fires at {t}"
-            ),
-            None => assert_eq!(p.next, horizon, "{p:?}: the brute force never fires"),
-        }
-        let _ = t_k;
-    }
-
-    fn new_rule(kind: u8, a: f64, b: f64, v0: f64) -> Rule {
-        match kind % 3 {
-            0 => Rule::Decay { sigma: a, v0 },
-            1 => Rule::Iss {
-                sigma: a,
-                gamma: b,
-                v0,
-            },
-            _ => Rule::Level {
-                rho: 1.0 + 3.0 * a,
-                v0,
-            },
-        }
-    }
-
-    proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(96))]
-        /// Tracking a moving reference on exact arcs: the prediction is the first 1 ms grid
-        /// point at which the rule's plainly evaluated condition holds (to the bisection's
-        /// resolution below it), for every new rule.
-        #[test]
-        fn new_rules_predict_the_first_instant_of_a_brute_force_scan_on_arcs(
-            kind in 0u8..3, a in 0.0..0.95f64, b in 0.0..0.05f64, v0 in 0.001..0.05f64,
-            x in -2.0..2.0f64, y in -2.0..2.0f64, th in -PI..PI,
-            dv in -0.3..0.3f64, dw in -0.5..0.5f64, w_r in -0.3..0.3f64,
-        ) {
-            let cfg = controller(Mode::Track);
-            let plan = one_arc(0.3, w_r);
-            let ctx = PhaseContext { phase: Phase::Tracking, reference_epoch: 0 };
-            let start = Pose::new(x, y, th);
-            let reference = ctx.reference(&plan, 0);
-            let k = control_law(&cfg, ctx.phase, start, &reference);
-            let u = Velocity::new(k.v + dv, k.w + dw);
-            let rule = new_rule(kind, a, b, v0);
-            let mut s = settings(rule);
-            s.horizon = 15 * NANOS_PER_SECOND;
-            let p = predict_next(&s, &cfg, &plan, ctx, 0, start, u);
-            let cond = Condition::of(rule).unwrap();
-            let v_k = lyapunov_and_rate_at(&cfg, ctx.phase, start, &reference, u).0;
-            let first = brute_force(0, s.horizon, |t| {
-                let pose = crate::kinematics::arc(start, u, to_seconds(t));
-                cond.holds_plain(&cfg, &plan, ctx, v_k, t, pose, u)
-            });
-            assert_matches_brute_force(p, 0, s.horizon, first);
-        }
-
-        /// The same along the P3-DX model's motion (servo and limits, from a velocity other
-        /// than the command's), approaching a target (with its arrival update) or tracking.
-        #[test]
-        fn new_rules_predict_the_first_instant_of_a_brute_force_scan_on_the_p3dx_model(
-            kind in 0u8..4, a in 0.0..0.95f64, b in 0.0..0.05f64, v0 in 0.001..0.05f64,
-            x in -4.0..4.0f64, y in -4.0..4.0f64, th in -PI..PI,
-            v_start in -0.5..1.2f64, w_start in -1.0..1.0f64, approach in proptest::bool::ANY,
-        ) {
-            use crate::realism::{Limits, ServoModel};
-            let model = ServoModel { limits: Some(Limits::P3DX), time_constant_s: Some(0.1) };
-            let (cfg, plan, phase) = if approach {
-                (controller(Mode::Supervised), Plan::fixed(Pose::new(0.0, 0.0, 0.0)), Phase::Approaching)
-            } else {
-                (controller(Mode::Track), one_arc(0.4, 0.2), Phase::Tracking)
-            };
-            let ctx = PhaseContext { phase, reference_epoch: 0 };
-            let start = Pose::new(x, y, th);
-            let reference = ctx.reference(&plan, 0);
-            let u = model.command_target(control_law(&cfg, ctx.phase, start, &reference));
-            // kind 3: rule (9) itself on the model.
-            let rule = if kind == 3 { Rule::Lyapunov { v0 } } else { new_rule(kind, a, b, v0) };
-            let mut s = settings(rule);
-            s.horizon = 15 * NANOS_PER_SECOND;
-            let velocity = Velocity::new(v_start, w_start);
-            let mut motion = ServoTrajectory::new(model, 0, start, velocity, u, s.scan_step);
-            let p = predict_along(&s, &cfg, &plan, ctx, 0, u, &mut motion);
-            let cond = Condition::of(rule).unwrap();
-            let v_k = lyapunov_and_rate_at(&cfg, ctx.phase, start, &reference, u).0;
-            // The model stepped forward by hand, 1 ms at a time, and the arrival distance
-            // (with the braking distance) checked as the prediction does.
-            let limit = arrival_distance(&cfg);
-            let braking = {
-                let (v, v_end) = (u.v.abs(), cfg.approach.k_v1 * limit);
-                if v > v_end { (v * v - v_end * v_end) / 0.6 } else { 0.0 }
-            };
-            let d0 = distance(plan.start(), start);
-            let arrival = match phase {
-                Phase::Approaching if d0 >= limit + braking => Some(limit + braking),
-                Phase::Approaching if d0 >= limit => Some(limit),
-                _ => None,
-            };
-            let mut state = [start.x, start.y, start.theta, v_start, w_start];
-            let first = brute_force(0, s.horizon, |t| {
-                state = model.step(state, u, 1e-3);
-                let pose = Pose::new(state[0], state[1], crate::kinematics::wrap_angle(state[2]));
-                arrival.is_some_and(|r| distance(plan.start(), pose) < r)
-                    || cond.holds_plain(&cfg, &plan, ctx, v_k, t, pose, u)
-            });
-            assert_matches_brute_force(p, 0, s.horizon, first);
-        }
-
-        /// The conditions the predictions evaluate (along walked arcs, with the law's rate
-        /// recomputed) decide as their plain evaluation does, on random states and commands.
-        #[test]
-        fn new_conditions_decide_as_their_plain_evaluation(
-            kind in 0u8..3, a in 0.0..0.95f64, b in 0.0..0.05f64, v0 in 0.001..0.5f64,
-            x in -10.0..10.0f64, y in -10.0..10.0f64, th in -PI..PI,
-            v in -2.0..2.0f64, w in -2.0..2.0f64, v_k in 0.0..5.0f64, tracking in proptest::bool::ANY,
-        ) {
-            let (cfg, plan, phase) = if tracking {
-                (controller(Mode::Track), one_arc(0.3, 0.1), Phase::Tracking)
-            } else {
-                (controller(Mode::Approach), Plan::fixed(Pose::new(0.0, 0.0, 0.0)), Phase::Approaching)
-            };
-            let ctx = PhaseContext { phase, reference_epoch: 0 };
-            let robot = Pose::new(x, y, th);
-            let u = Velocity::new(v, w);
-            let cond = Condition::of(new_rule(kind, a, b, v0)).unwrap();
-            let m = Context { cfg: &cfg, ctx, u, v_k };
-            proptest::prop_assert_eq!(
-                cond.holds(&m, ArcPoint::of(robot), &ReferencePoint::of(ctx.reference(&plan, 2 * NANOS_PER_SECOND))),
-                cond.holds_plain(&cfg, &plan, ctx, v_k, 2 * NANOS_PER_SECOND, robot, u)
-            );
-        }
-    }
-
-    /// A plan of several pieces (turns both ways, a stop, a straight), for the scans that
-    /// cross piece boundaries.
-    fn pieces() -> Plan {
-        let segment = |seconds: i64, v: f64, w: f64| crate::plan::Segment {
-            duration: seconds * NANOS_PER_SECOND,
-            velocity: Velocity::new(v, w),
-        };
-        Plan::new(
-            Pose::new(0.0, 0.0, 0.3),
-            vec![
-                segment(3, 0.3, 0.2),
-                segment(2, 0.3, -0.4),
-                segment(1, 0.0, 0.0),
-                segment(4, 0.25, 0.0),
-            ],
-        )
-    }
-
-    proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(192))]
-
-        /// Skipping ahead where V provably stays below V0 predicts exactly what the full scan
-        /// predicts, for the Lyapunov rule and the rules built on it, across piece boundaries.
-        #[test]
-        fn skipping_ahead_predicts_what_the_full_scan_predicts(
-            kind in 0u8..4, a in 0.0..0.95f64, b in 0.0..0.05f64, v0 in 0.001..0.05f64,
-            x in -1.0..1.0f64, y in -1.0..1.0f64, th in -PI..PI,
-            dv in -0.3..0.3f64, dw in -0.5..0.5f64, t_k_ms in 0i64..9_000,
-        ) {
-            let cfg = controller(Mode::Track);
-            let plan = pieces();
-            let ctx = PhaseContext { phase: Phase::Tracking, reference_epoch: 0 };
-            let t_k = t_k_ms * 1_000_000;
-            let reference = ctx.reference(&plan, t_k);
-            let start = Pose::new(reference.pose.x + x, reference.pose.y + y, th);
-            let k = control_law(&cfg, ctx.phase, start, &reference);
-            let u = Velocity::new(k.v + dv, k.w + dw);
-            let rule = if kind == 3 { Rule::Lyapunov { v0 } } else { new_rule(kind, a, b, v0) };
-            let mut s = settings(rule);
-            s.horizon = 12 * NANOS_PER_SECOND;
-            let condition = Condition::of(rule).unwrap();
-            let predict = |skip: bool| {
-                let mut motion = ArcTrajectory::new(t_k, start, u);
-                self_triggered(&s, &cfg, &plan, ctx, t_k, u, condition, &mut motion, skip)
-            };
-            proptest::prop_assert_eq!(predict(true), predict(false));
-        }
-    }
-
-    #[test]
-    fn a_robot_near_its_reference_is_quiet_for_a_long_time() {
-        // On the reference with the law's command, V ≈ 0: the bound proves V below V0 = 0.01
-        // for well over the 1 ms scan step; at V0 itself, not at all.
-        let cfg = controller(Mode::Track);
-        let plan = one_arc(0.3, 0.1);
-        let ctx = PhaseContext {
-            phase: Phase::Tracking,
-            reference_epoch: 0,
-        };
-        let reference = ReferencePoint::of(ctx.reference(&plan, 0));
-        let robot = ArcPoint::of(Pose::new(
-            reference.state.pose.x + 0.01,
-            reference.state.pose.y,
-            0.3,
-        ));
-        let u = control_law(&cfg, ctx.phase, robot.pose, &reference.state);
-        let quiet = QuietSkip::new(0.01, u).quiet_for(&cfg, robot, &reference, 10.0);
-        assert!(quiet > 0.05, "{quiet}");
-        let v = tracking_look(&cfg, robot, &reference).lyapunov();
-        let at_level = QuietSkip::new(v, u).quiet_for(&cfg, robot, &reference, 10.0);
-        assert_eq!(at_level, 0.0);
-    }
-
-    #[test]
-    fn the_servo_trajectory_is_the_same_at_an_instant_whatever_was_asked_before() {
-        use crate::realism::{Limits, ServoModel};
-        let model = ServoModel {
-            limits: Some(Limits::P3DX),
-            time_constant_s: Some(0.1),
-        };
-        let start = Pose::new(1.0, -2.0, 0.3);
-        let (v0, u) = (Velocity::new(0.2, -0.5), Velocity::new(1.0, 0.8));
-        let mut a = ServoTrajectory::new(model, 7, start, v0, u, 1_000_000);
-        let mut b = ServoTrajectory::new(model, 7, start, v0, u, 1_000_000);
-        let late = a.at(7 + 2_345_678_901);
-        for t in [
-            7 + 10,
-            7 + 999_999,
-            7 + 1_000_000,
-            7 + 1_500_000_123,
-            7 + 2_345_678_901,
-        ] {
-            let _ = b.at(t);
-        }
-        assert_eq!(b.at(7 + 2_345_678_901), late);
-        assert_eq!(a.at(7), ArcPoint::of(Pose::new(1.0, -2.0, 0.3)));
-        // Backwards after forwards: recomputed from the start, the same.
-        let early = ServoTrajectory::new(model, 7, start, v0, u, 1_000_000).at(7 + 500_000_000);
-        assert_eq!(a.at(7 + 500_000_000), early);
-    }
-
-    #[test]
-    fn reason_codes_round_trip() {
-        for r in TriggerReason::ALL {
-            assert_eq!(TriggerReason::from_code(r.code()), Some(r));
-        }
-        assert_eq!(TriggerReason::from_code(99), None);
-    }
 }
