@@ -2,6 +2,7 @@
 //! order, [`ControllerLogic`] never panics, refuses what is invalid with an `Err` (counted in
 //! `rejected()`), never publishes a non-finite output, and a refused wake-up changes nothing:
 //! the wake-ups it accepts are answered exactly as by a fresh controller fed only those.
+//! Then examples: the law it computes, and each refusal.
 
 use ipc_types::messages::{ControlOutput, Header, Wake};
 use ipc_types::Refusal;
@@ -256,4 +257,94 @@ proptest! {
         }
         prop_assert_eq!(fuzzed.rejected(), injected);
     }
+}
+
+#[test]
+fn computes_the_supervised_law_and_reports_the_switch() {
+    let spec = stc_core::preset("paper-experiment").unwrap().compile().unwrap();
+    let mut c = ControllerLogic::new(&spec);
+    assert_eq!(c.on_wake(&wake(0, 0, -20.0, 0.0, 0.0)), Ok(None));
+    let out0 = c.on_plan(spec.plan.clone()).unwrap().unwrap();
+    assert_eq!((out0.update_index, out0.phase, out0.has_switch), (0, 0, 0));
+    assert!(out0.lyapunov_rate < 0.0);
+    let out1 = c.on_wake(&wake(1, 5_000, -0.5, 0.0, 0.0)).unwrap().unwrap();
+    assert_eq!((out1.phase, out1.has_switch, out1.switch_time_ns), (1, 1, 5_000));
+    assert_eq!(out1.reference_epoch_ns, 5_000);
+}
+
+#[test]
+fn rejects_bad_wake_ups() {
+    let spec = stc_core::preset("paper-reach").unwrap().compile().unwrap();
+    let mut c = ControllerLogic::new(&spec);
+    c.on_plan(spec.plan.clone()).unwrap();
+    assert_eq!(
+        c.on_wake(&wake(0, 0, f64::INFINITY, 0.0, 0.0)),
+        Err(Refusal::NotFinite("wake-up"))
+    );
+    assert_eq!(
+        c.on_wake(&wake(2, 0, 1.0, 0.0, 0.0)),
+        Err(Refusal::UnexpectedUpdate {
+            message: "wake-up",
+            expected: 0,
+            got: 2
+        })
+    );
+    assert!(c.on_wake(&wake(0, 0, 1.0, 0.0, 0.0)).unwrap().is_some());
+}
+
+#[test]
+fn every_rejection_is_counted_and_changes_nothing() {
+    let spec = stc_core::preset("paper-experiment").unwrap().compile().unwrap();
+    let mut c = ControllerLogic::new(&spec);
+    let mut fresh = ControllerLogic::new(&spec);
+    c.on_plan(spec.plan.clone()).unwrap();
+    fresh.on_plan(spec.plan.clone()).unwrap();
+    assert_eq!(c.rejected(), 0);
+    assert!(matches!(
+        c.on_wake(&wake(0, -1, -20.0, 0.0, 0.0)),
+        Err(Refusal::BadInstants { .. })
+    ));
+    assert!(matches!(
+        c.on_wake(&wake(0, spec.trigger.horizon + 1, -20.0, 0.0, 0.0)),
+        Err(Refusal::BadInstants { .. })
+    ));
+    // A finite pose so far away that V overflows: nothing is published.
+    assert_eq!(
+        c.on_wake(&wake(0, 0, -1e200, 0.0, 0.0)),
+        Err(Refusal::NonFiniteOutput(0))
+    );
+    assert_eq!(
+        c.on_wake(&wake(0, 0, -20.0, 0.0, 0.0)),
+        fresh.on_wake(&wake(0, 0, -20.0, 0.0, 0.0))
+    );
+    // Time going backwards, or standing still.
+    assert!(matches!(
+        c.on_wake(&wake(1, 0, -0.5, 0.0, 0.0)),
+        Err(Refusal::BadInstants { index: 1, .. })
+    ));
+    assert_eq!(
+        c.on_wake(&wake(1, 1_000, f64::NAN, 0.0, 0.0)),
+        Err(Refusal::NotFinite("wake-up"))
+    );
+    assert_eq!(c.rejected(), 5);
+    // Near the path's start: the supervisor switches, as it would without the refusals.
+    let out = c.on_wake(&wake(1, 5_000, -0.5, 0.0, 0.0));
+    assert_eq!(out, fresh.on_wake(&wake(1, 5_000, -0.5, 0.0, 0.0)));
+    assert_eq!(out.unwrap().unwrap().has_switch, 1);
+    assert_eq!(c.rejected(), 5);
+}
+
+#[test]
+fn a_waiting_wake_up_with_a_non_finite_output_is_dropped_and_expected_again() {
+    let spec = stc_core::preset("paper-reach").unwrap().compile().unwrap();
+    let mut c = ControllerLogic::new(&spec);
+    assert_eq!(c.on_wake(&wake(0, 0, -1e200, 0.0, 0.0)), Ok(None));
+    assert_eq!(c.on_plan(spec.plan.clone()), Err(Refusal::NonFiniteOutput(0)));
+    assert_eq!(c.rejected(), 1);
+    let mut fresh = ControllerLogic::new(&spec);
+    fresh.on_plan(spec.plan.clone()).unwrap();
+    assert_eq!(
+        c.on_wake(&wake(0, 0, -10.0, 0.0, 0.0)),
+        fresh.on_wake(&wake(0, 0, -10.0, 0.0, 0.0))
+    );
 }

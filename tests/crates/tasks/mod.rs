@@ -1,11 +1,18 @@
-//! Property tests of every service's logic: whatever messages arrive, in whatever order, no
-//! logic panics, every invalid message is refused, and a refused message changes nothing.
+//! The services' tests (stc-tasks). Property tests of every service's logic: whatever
+//! messages arrive, in whatever order, no logic panics, every invalid message is refused, and a
+//! refused message changes nothing. Beside them, examples of each logic: after its property
+//! tests (controller, plant, trajectory) or in a file of their own (`unit_monitor`,
+//! `unit_scheduler`, `monitor_view`, `monitor_summary_file`).
 
 mod controller;
 mod monitor;
+mod monitor_summary_file;
+mod monitor_view;
 mod plant;
 mod scheduler;
 mod trajectory;
+mod unit_monitor;
+mod unit_scheduler;
 
 use ipc_types::messages::{ControlOutput, Measurement};
 use proptest::prelude::*;

@@ -2,6 +2,8 @@
 //! and realistic: whatever commands arrive, in whatever order and at whatever instants, the
 //! plant never panics, refuses invalid commands with an `Err`, and a refused command changes
 //! nothing: the commands it accepts are answered exactly as by a fresh plant fed only those.
+//! Then examples: holds, samples, refusals and the end of the run, in lockstep and on the wall
+//! clock.
 
 use ipc_types::messages::{Command, Header};
 use ipc_types::Refusal;
@@ -283,4 +285,157 @@ proptest! {
             prop_assert_eq!((fuzzed.deadline(), fuzzed.is_over()), (clean.deadline(), clean.is_over()));
         }
     }
+}
+
+/// The paper's reach preset at its own horizon (not cut like [`short_run`]): the examples' run.
+fn paper_reach() -> RunSpec {
+    stc_core::preset("paper-reach").unwrap().compile().unwrap()
+}
+
+#[test]
+fn holds_a_command_to_its_next_instant_and_samples_there() {
+    let mut p = PlantLogic::new(&paper_reach(), ClockMode::Sim);
+    let m0 = *p.start().measurements().next().unwrap();
+    assert_eq!((m0.update_index, m0.sample_time_ns, m0.x), (0, 0, -10.0));
+    let first = p.on_command(&command(0, 0, 2_500_000, 1.0, 0.0), 0).unwrap();
+    assert!(first.outputs.is_empty(), "nothing happens before the deadline");
+    assert_eq!(p.deadline(), Some(2_500_000));
+    let step = settle(&mut p, first);
+    let (h, samples) = step.intervals().next().unwrap();
+    assert_eq!(samples.len(), 3);
+    assert_eq!(
+        (h.interval_index, h.updates_before, h.interval_end_ns),
+        (0, 1, 2_500_000)
+    );
+    let m1 = step.measurements().next().unwrap();
+    assert_eq!((m1.update_index, m1.sample_time_ns), (1, 2_500_000));
+    // θ = π, v = 1 m/s: moves towards −x.
+    assert!((m1.x - (-10.0 - 0.0025)).abs() < 1e-12);
+    assert_eq!(p.deadline(), None, "awaiting the next command");
+}
+
+#[test]
+fn rejects_bad_commands_without_acting() {
+    let mut p = PlantLogic::new(&paper_reach(), ClockMode::Sim);
+    assert!(matches!(
+        p.on_command(&command(0, 0, 1_000, 1.0, 0.0), 0),
+        Err(Refusal::NotAwaited { .. })
+    ));
+    p.start();
+    assert!(matches!(
+        p.on_command(&command(3, 0, 1_000, 1.0, 0.0), 0),
+        Err(Refusal::UnexpectedUpdate { .. })
+    ));
+    assert!(matches!(
+        p.on_command(&command(0, 5, 1_000, 1.0, 0.0), 0),
+        Err(Refusal::BadInstants { .. })
+    ));
+    let past = command(0, 0, paper_reach().trigger.horizon + 1, 1.0, 0.0);
+    assert!(matches!(p.on_command(&past, 0), Err(Refusal::BadInstants { .. })));
+    let mut linked = command(0, 0, 1_000, 1.0, 0.0);
+    linked.link.link_seq = 1;
+    assert!(matches!(p.on_command(&linked, 0), Err(Refusal::Link { .. })));
+    // Nothing above moved the plant: a good command still applies from t = 0.
+    assert!(p.on_command(&command(0, 0, 1_000, 1.0, 0.0), 0).is_ok());
+}
+
+#[test]
+fn the_last_interval_ends_the_run() {
+    let s = paper_reach();
+    let mut p = PlantLogic::new(&s, ClockMode::Sim);
+    p.start();
+    let first = p
+        .on_command(&command(0, 0, s.trigger.horizon, 1.0, 0.0), 0)
+        .unwrap();
+    let step = settle(&mut p, first);
+    assert!(step.done && p.is_over());
+    assert_eq!(step.measurements().count(), 0);
+    let (h, samples) = step.intervals().next().unwrap();
+    assert_eq!(h.is_final, 1);
+    assert_eq!(samples.len() as i64, s.trigger.horizon / s.metric_step);
+    assert!(matches!(
+        p.on_command(&command(1, s.trigger.horizon, s.trigger.horizon + 1, 0.0, 0.0), 0),
+        Err(Refusal::RunOver { .. })
+    ));
+}
+
+#[test]
+fn on_the_wall_clock_a_late_command_leaves_the_robot_under_the_old_one_until_it_arrives() {
+    let mut p = PlantLogic::new(&paper_reach(), ClockMode::Wall);
+    p.start();
+    // Command 0 (v = −1 m/s, heading π: moves +x) arrives 2 ms late.
+    let arrival = p
+        .on_command(&command(0, 0, 10_000_000, -1.0, 0.0), 2_000_000)
+        .unwrap();
+    // The robot stood still until then: one interval [0, 2 ms), in update 0's context.
+    let (h, _) = arrival.intervals().next().unwrap();
+    assert_eq!((h.interval_end_ns, h.updates_before), (2_000_000, 1));
+    assert_eq!(p.deadline(), Some(10_000_000));
+    assert!(p.on_deadline(9_999_999).outputs.is_empty());
+    // Sampled 0.5 ms late: the robot moved for 10.5 − 2 = 8.5 ms.
+    let step = p.on_deadline(10_500_000);
+    let m = step.measurements().next().unwrap();
+    assert_eq!((m.update_index, m.sample_time_ns), (1, 10_500_000));
+    assert!((m.x - (-10.0 + 0.0085)).abs() < 1e-12, "{}", m.x);
+    let (h, samples) = step.intervals().next().unwrap();
+    assert_eq!((h.interval_start_ns, h.interval_end_ns), (2_000_000, 10_500_000));
+    assert_eq!(samples.len(), 9);
+    // The next command must refer to the actual sample instant.
+    assert!(p
+        .on_command(&command(1, 10_000_000, 20_000_000, 0.0, 0.0), 11_000_000)
+        .is_err());
+    assert!(p
+        .on_command(&command(1, 10_500_000, 20_000_000, 0.0, 0.0), 11_000_000)
+        .is_ok());
+}
+
+#[test]
+fn on_the_wall_clock_silence_from_the_remote_centre_stops_the_robot() {
+    let mut s = paper_reach();
+    s.realism = Some(stc_core::realism::PlantRealism {
+        safety_timeout_s: Some(0.2),
+        ..Default::default()
+    });
+    let mut p = PlantLogic::new(&s, ClockMode::Wall);
+    p.start();
+    p.on_command(&command(0, 0, 1_000_000_000, -1.0, 0.0), 0).unwrap();
+    // The robot moves until its next sample; no safety stop while a command is fresh.
+    assert_eq!(p.deadline(), Some(1_000_000_000));
+    let m1 = *p.on_deadline(1_000_000_000).measurements().next().unwrap();
+    // Measurement 1 sent: the command must come within 0.2 s.
+    assert_eq!(p.deadline(), Some(1_200_000_000));
+    assert!(p.on_deadline(1_199_999_999).outputs.is_empty());
+    let stop = p.on_deadline(1_250_000_000);
+    assert_eq!(p.safety_stops(), 1);
+    assert_eq!(stop.intervals().next().unwrap().0.interval_end_ns, 1_250_000_000);
+    // Stopped: it stays where it was at the stop.
+    let x_at_stop = -10.0 + 1.25;
+    assert_eq!(p.deadline(), None);
+    // A late command still applies, and the run goes on.
+    p.on_command(
+        &command(1, m1.sample_time_ns, 3_000_000_000, 0.0, 0.0),
+        2_000_000_000,
+    )
+    .unwrap();
+    let m2 = *p.on_deadline(3_000_000_000).measurements().next().unwrap();
+    assert!((m2.x - x_at_stop).abs() < 1e-12, "{}", m2.x);
+}
+
+#[test]
+fn on_the_wall_clock_a_sample_due_before_the_horizon_but_taken_after_it_ends_the_run() {
+    let s = paper_reach();
+    let h = s.trigger.horizon;
+    let mut p = PlantLogic::new(&s, ClockMode::Wall);
+    p.start();
+    p.on_command(&command(0, 0, h - 1_000_000, 0.1, 0.0), 0).unwrap();
+    let step = p.on_deadline(h + 5_000_000);
+    assert!(step.done && p.is_over());
+    assert_eq!(
+        step.measurements().count(),
+        0,
+        "a measurement at the horizon cannot be answered"
+    );
+    let (last, samples) = step.intervals().last().unwrap();
+    assert_eq!((last.interval_end_ns, last.is_final), (h, 1));
+    assert_eq!(samples.len() as i64, h / s.metric_step);
 }

@@ -1,7 +1,7 @@
 //! Property tests of the plan's wire format: [`plan_from_wire`] never panics on any header
 //! and slice, refuses what is invalid, and what it accepts is a plan that travels back to the
 //! same message; [`TrajectoryLogic::revise`] refuses plans the receivers would refuse and then
-//! changes nothing.
+//! changes nothing. Then examples: versions, revisions and plans refused.
 
 use ipc_types::contract::plan_from_wire;
 use ipc_types::convert::plan_to_wire;
@@ -183,4 +183,62 @@ fn a_path_overflowing_to_infinity_is_refused() {
         plan_from_wire(&header, &[seg]),
         Err(ipc_types::contract::PlanWireError::PathNotFinite)
     );
+}
+
+#[test]
+fn the_wire_plan_rebuilds_the_same_plan_bit_for_bit() {
+    let spec = stc_core::preset("paper-experiment").unwrap().compile().unwrap();
+    let g = TrajectoryLogic::new(spec.plan.clone());
+    let (h, segs) = g.message(0);
+    assert_eq!(h.version, 1);
+    assert_eq!(plan_from_wire(&h, &segs).unwrap(), spec.plan);
+}
+
+#[test]
+fn a_revision_bumps_the_version_only_when_the_plan_changes() {
+    let spec = stc_core::preset("paper-track").unwrap().compile().unwrap();
+    let mut g = TrajectoryLogic::new(spec.plan.clone());
+    assert!(g.revise(spec.plan.clone(), 5).unwrap().is_none());
+    let other = Plan::fixed(Pose::new(1.0, 2.0, 0.0));
+    let (h, _) = g.revise(other, 5).unwrap().unwrap();
+    assert_eq!(h.version, 2);
+}
+
+#[test]
+fn an_invalid_revision_is_refused_counted_and_changes_nothing() {
+    let spec = stc_core::preset("paper-track").unwrap().compile().unwrap();
+    let mut g = TrajectoryLogic::new(spec.plan.clone());
+    let segment = |duration, v| Segment {
+        duration,
+        velocity: Velocity::new(v, 0.0),
+    };
+    let start = Pose::new(0.0, 0.0, 0.0);
+    let bad = [
+        Plan::new(Pose::new(f64::NAN, 0.0, 0.0), vec![]),
+        Plan::new(start, vec![segment(0, 1.0)]),
+        Plan::new(start, vec![segment(1_000, f64::INFINITY)]),
+        Plan::new(start, vec![segment(i64::MAX, 1e300)]),
+    ];
+    for (i, p) in bad.into_iter().enumerate() {
+        assert!(g.revise(p, 5).is_err(), "{i}");
+    }
+    assert_eq!((g.rejected(), g.version()), (4, 1));
+    assert_eq!(
+        plan_from_wire(&g.message(0).0, &g.message(0).1).unwrap(),
+        spec.plan
+    );
+}
+
+#[test]
+fn invalid_wire_plans_are_refused() {
+    let spec = stc_core::preset("paper-track").unwrap().compile().unwrap();
+    let (mut h, mut segs) = TrajectoryLogic::new(spec.plan).message(0);
+    segs[0].v = f64::NAN;
+    assert!(plan_from_wire(&h, &segs).is_err());
+    segs[0].v = 0.2;
+    segs[0].duration_ns = 0;
+    assert!(plan_from_wire(&h, &segs).is_err());
+    segs[0].duration_ns = 1;
+    h.segment_count = 5;
+    assert!(plan_from_wire(&h, &segs).is_err());
 }
