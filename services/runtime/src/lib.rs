@@ -50,7 +50,7 @@ pub use args::{ClockMode, DelayBound, ServiceArgs};
 pub use graph::{Graph, Process, RunShape, ServiceSpec, SERVICES};
 pub use node::{
     cleanup_dead_nodes, create_node, iceoryx_config, iceoryx_level_for_filter, init_logging,
-    set_iceoryx_log_level, CleanupReport, DEFAULT_ICEORYX_LOG_LEVEL, DEFAULT_LOG_FILTER,
+    set_iceoryx_log_level, CleanupReport, DEFAULT_ICEORYX_LOG_LEVEL, DEFAULT_LOG_FILTER, ICEORYX_ROOT,
 };
 pub use ports::{
     Attachable, Connectable, Counters, PublisherPort, SlicePublisher, SliceSample, SliceSubscriber,

@@ -209,39 +209,3 @@ pub fn create_node(name: &str) -> Result<Node<Svc>> {
         .map_err(|e| anyhow::anyhow!("{e:?}"))
         .with_context(|| format!("creating iceoryx2 node {name:?}"))
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn level_from_filter() {
-        assert_eq!(iceoryx_level_for_filter(None), DEFAULT_ICEORYX_LOG_LEVEL);
-        assert_eq!(
-            iceoryx_level_for_filter(Some("stc=debug")),
-            DEFAULT_ICEORYX_LOG_LEVEL
-        );
-        assert_eq!(iceoryx_level_for_filter(Some("debug")), LogLevel::Debug);
-        assert_eq!(
-            iceoryx_level_for_filter(Some("debug,iceoryx2=error")),
-            LogLevel::Error
-        );
-        assert_eq!(
-            iceoryx_level_for_filter(Some("iceoryx2_cal=trace")),
-            LogLevel::Trace
-        );
-        assert_eq!(iceoryx_level_for_filter(Some("off")), LogLevel::Fatal);
-    }
-
-    #[test]
-    fn the_global_config_is_ours() {
-        init_global_config_quietly();
-        assert_eq!(Config::global_config(), &iceoryx_config());
-        if std::path::Path::new("/dev/shm").is_dir() {
-            assert_eq!(
-                iceoryx_config().global.root_path().to_string(),
-                ICEORYX_ROOT.to_string()
-            );
-        }
-    }
-}

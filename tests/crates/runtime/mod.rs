@@ -1,5 +1,7 @@
-//! Tests that go through iceoryx2 shared memory: threads of one process, each with its own
-//! node, and a unique run id per test so that parallel tests never share a service.
+//! The runtime's tests (stc-runtime). Here, those that go through iceoryx2 shared memory:
+//! threads of one process, each with its own node, and a unique run id per test so that
+//! parallel tests never share a service. Beside them, the process graph ([`graph`]) and node
+//! creation ([`node`]).
 //!
 //! Why this file is long: the tests through iceoryx2 shared memory share one set of helpers
 //! (unique run ids, threads as processes).
@@ -20,6 +22,9 @@ use ipc_types::{
     Svc, TopicId, ViewHeader, ViewItem,
 };
 use stc_runtime::{Reactor, Runtime, Timer, Wake};
+
+mod graph;
+mod node;
 
 const CONNECT: Duration = Duration::from_secs(10);
 const STALL: Duration = Duration::from_secs(10);
@@ -523,10 +528,12 @@ fn two_namespaces_do_not_see_each_other() {
     assert!(sb.try_recv().unwrap().is_none());
 }
 
-// ---- child processes: signals and crashes must not touch this test process ----
+// ---- child processes: signals, crashes and process-wide state must not touch this test process ----
 
 const CHILD_ENV: &str = "STC_RUNTIME_TEST_CHILD";
 
+/// Runs the ignored test `test` (its path below this module) alone in a child process of this
+/// binary, with [`CHILD_ENV`] set to the run id of `ns`.
 fn spawn_child(test: &str, ns: &Namespace) -> std::process::Child {
     // libtest names a test by its module path without the crate's name.
     let (_, module) = module_path!().split_once("::").unwrap();
