@@ -5,6 +5,7 @@
 
 mod core;
 mod experiments;
+mod ipc_types;
 mod launcher;
 mod link;
 mod runtime;
