@@ -6,10 +6,11 @@
 //! kind of bad input, each host lost, the link's figures, the delay compensation, the Python
 //! robot) and the helpers that start the two launchers.
 
+use crate::system::{output_within, Drained};
 use crate::{read_json, stc, stderr};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// A port free on 127.0.0.1 just now.
@@ -21,7 +22,8 @@ fn free_port() -> u16 {
         .port()
 }
 
-fn spawn(args: &[&str]) -> Child {
+/// `stc args…`, its output read as it runs.
+fn spawn(args: &[&str]) -> Drained {
     stc()
         .args(args)
         .stdin(Stdio::null())
@@ -29,22 +31,7 @@ fn spawn(args: &[&str]) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap()
-}
-
-/// Waits for a child at most `timeout`. If it is still running then: kills it, and with
-/// `out` (the host's output folder, which its services' command lines name too) every process
-/// of that host, and panics naming `what`, the processes still alive and where each of their
-/// threads waited, and the child's stderr so far.
-fn finish(mut child: Child, timeout: Duration, what: &str, out: Option<&str>) -> Output {
-    let hung = crate::system::wait_or_describe(&mut child, timeout, out).err();
-    let o = child.wait_with_output().unwrap();
-    if let Some(hung) = hung {
-        panic!(
-            "{what} still running after {timeout:?}: {hung}\nits stderr so far:\n{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-    }
-    o
+        .into()
 }
 
 /// The trace's records, without what names the run (its id) or the wall clock (logs).
@@ -91,7 +78,7 @@ fn split_run_with(
         .map(|i| dir.join(format!("robot{i}")).to_string_lossy().to_string())
         .collect();
     let c = spawn(&centre);
-    let robots: Vec<Child> = robot_hosts
+    let robots: Vec<Drained> = robot_hosts
         .iter()
         .zip(&robot_outs)
         .map(|(extra, robot_out)| {
@@ -107,9 +94,9 @@ fn split_run_with(
         .into_iter()
         .zip(&robot_outs)
         .enumerate()
-        .map(|(i, (r, o))| finish(r, Duration::from_secs(120), &format!("robot host {i}"), Some(o)))
+        .map(|(i, (r, o))| output_within(r, Duration::from_secs(120), &format!("robot host {i}"), Some(o)))
         .collect();
-    let c = finish(c, Duration::from_secs(120), "the centre", Some(&out_s));
+    let c = output_within(c, Duration::from_secs(120), "the centre", Some(&out_s));
     (c, r, out)
 }
 
@@ -512,8 +499,8 @@ fn mismatched_scenarios_on_the_two_hosts_exit_2_naming_the_hash() {
         &ro,
         &[&["--preset", "paper-experiment"], &wait[..]].concat(),
     ));
-    let r = finish(r, Duration::from_secs(60), "the robot host", Some(&ro));
-    let c = finish(c, Duration::from_secs(60), "the centre", Some(&co));
+    let r = output_within(r, Duration::from_secs(60), "the robot host", Some(&ro));
+    let c = output_within(c, Duration::from_secs(60), "the centre", Some(&co));
     for (o, who) in [(&r, "robot host"), (&c, "centre")] {
         assert_eq!(o.status.code(), Some(2), "{who}: {}", stderr(o));
         assert!(stderr(o).contains("scenario"), "{who}: {}", stderr(o));
@@ -537,7 +524,7 @@ fn an_unreachable_centre_is_a_clear_error_within_a_bounded_time() {
         &ro,
         &["--preset", "paper-reach", "--peer-timeout", "2"],
     ));
-    let r = finish(r, Duration::from_secs(40), "the robot host", Some(&ro));
+    let r = output_within(r, Duration::from_secs(40), "the robot host", Some(&ro));
     assert_eq!(r.status.code(), Some(1), "{}", stderr(&r));
     assert!(stderr(&r).contains(&endpoint), "{}", stderr(&r));
     assert!(
@@ -574,7 +561,7 @@ fn kill_mid_run(victim: &str) -> (Output, PathBuf, Duration) {
     victim_child.kill().unwrap();
     let _ = victim_child.wait();
     let start = Instant::now();
-    let o = finish(
+    let o = output_within(
         survivor,
         Duration::from_secs(30),
         "the surviving host",
@@ -646,8 +633,8 @@ impl Namespaces {
             .unwrap()
     }
 
-    /// `stc ARGS` run in one namespace (`centre` or `robot`).
-    fn stc_in(&self, host: &str, args: &[&str]) -> Child {
+    /// `stc ARGS` run in one namespace (`centre` or `robot`), its output read as it runs.
+    fn stc_in(&self, host: &str, args: &[&str]) -> Drained {
         Command::new("bash")
             .arg(&self.script)
             .arg(host)
@@ -659,6 +646,7 @@ impl Namespaces {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap()
+            .into()
     }
 }
 
@@ -702,8 +690,8 @@ fn a_sim_run_split_over_two_network_namespaces_equals_the_one_host_run() {
         &host_args("centre", endpoint, &co_s, &[&["--json"], &run_args[..]].concat()),
     );
     let r = ns.stc_in("robot", &host_args("robot", endpoint, &ro_s, &run_args));
-    let r = finish(r, Duration::from_secs(120), "the robot host", Some(&ro_s));
-    let c = finish(c, Duration::from_secs(120), "the centre", Some(&co_s));
+    let r = output_within(r, Duration::from_secs(120), "the robot host", Some(&ro_s));
+    let c = output_within(c, Duration::from_secs(120), "the centre", Some(&co_s));
     assert!(c.status.success(), "centre: {}", stderr(&c));
     assert!(r.status.success(), "robot host: {}", stderr(&r));
     assert_same_records(
@@ -773,8 +761,8 @@ fn stc_run_role_centre_drives_the_python_robot_like_the_rust_plant() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let r = finish(robot, Duration::from_secs(120), "robot.py", None);
-    let c = finish(centre, Duration::from_secs(120), "the centre", Some(&out_s));
+    let r = output_within(robot, Duration::from_secs(120), "robot.py", None);
+    let c = output_within(centre, Duration::from_secs(120), "the centre", Some(&out_s));
     assert!(c.status.success(), "centre: {}", stderr(&c));
     assert_eq!(r.status.code(), Some(0), "robot.py: {}", stderr(&r));
     let py: Value = serde_json::from_slice(&c.stdout).unwrap();

@@ -710,31 +710,78 @@ fn run_killing(dir: &Path, victim: &str, extra: &[&str]) -> (Output, PathBuf) {
     (o, out)
 }
 
-/// The launcher's output once it exits, within `limit` ([`wait_for_launcher`]).
-fn wait_for_output(mut child: Child, limit: Duration, out: &str) -> Output {
-    let mut stdout = child.stdout.take().unwrap();
-    let mut stderr = child.stderr.take().unwrap();
-    let out_thread = std::thread::spawn(move || {
-        let mut v = Vec::new();
-        std::io::Read::read_to_end(&mut stdout, &mut v).unwrap();
-        v
-    });
-    let err_thread = std::thread::spawn(move || {
-        let mut v = Vec::new();
-        std::io::Read::read_to_end(&mut stderr, &mut v).unwrap();
-        v
-    });
-    let status = wait_for_launcher(&mut child, limit, out);
-    let stderr = err_thread.join().unwrap();
+/// The launcher's output once it exits, within `limit` ([`output_within`]).
+fn wait_for_output(child: Child, limit: Duration, out: &str) -> Output {
+    output_within(child, limit, "the launcher", Some(out))
+}
+
+/// A child whose stdout and stderr are read from when it is wrapped, as it runs: however much
+/// it writes, it never blocks on a full pipe while the test waits on something else.
+pub(crate) struct Drained {
+    child: Child,
+    stdout: std::thread::JoinHandle<Vec<u8>>,
+    stderr: std::thread::JoinHandle<Vec<u8>>,
+}
+
+impl From<Child> for Drained {
+    fn from(mut child: Child) -> Self {
+        fn read(pipe: Option<impl std::io::Read + Send + 'static>) -> std::thread::JoinHandle<Vec<u8>> {
+            std::thread::spawn(move || {
+                let mut v = Vec::new();
+                if let Some(mut pipe) = pipe {
+                    pipe.read_to_end(&mut v).unwrap();
+                }
+                v
+            })
+        }
+        let stdout = read(child.stdout.take());
+        let stderr = read(child.stderr.take());
+        Drained {
+            child,
+            stdout,
+            stderr,
+        }
+    }
+}
+
+impl std::ops::Deref for Drained {
+    type Target = Child;
+    fn deref(&self) -> &Child {
+        &self.child
+    }
+}
+
+impl std::ops::DerefMut for Drained {
+    fn deref_mut(&mut self) -> &mut Child {
+        &mut self.child
+    }
+}
+
+/// `child`'s output once it exits, within `limit`. If it is still running then:
+/// [`wait_or_describe`] kills it (and, with `out`, every process whose command line names
+/// `out`), and this panics naming `what`, where each process waited, and the child's stderr.
+pub(crate) fn output_within(
+    child: impl Into<Drained>,
+    limit: Duration,
+    what: &str,
+    out: Option<&str>,
+) -> Output {
+    let Drained {
+        mut child,
+        stdout,
+        stderr,
+    } = child.into();
+    let status = wait_or_describe(&mut child, limit, out);
+    let stderr = stderr.join().unwrap();
     let status = status.unwrap_or_else(|hung| {
         panic!(
-            "{hung}\nthe launcher's stderr:\n{}",
+            "{what} still running after {limit:?}: {hung}\nits stderr:\n{}",
             String::from_utf8_lossy(&stderr)
         )
     });
     Output {
         status,
-        stdout: out_thread.join().unwrap(),
+        stdout: stdout.join().unwrap(),
         stderr,
     }
 }
@@ -837,7 +884,9 @@ fn exceeding_max_restarts_ends_the_run_with_an_error() {
         assert!(Instant::now() < deadline, "no restarted controller: {now:?}");
         std::thread::sleep(Duration::from_millis(5));
     };
-    std::thread::sleep(Duration::from_millis(200));
+    // Once the loop runs again (the replacement has re-joined), well before its end: a fixed
+    // delay here outlasted the rest of the short run on a fast machine.
+    wait_for_progress(&out);
     sigkill(second);
     let o = wait_for_output(launcher, Duration::from_secs(30), &out_s);
     assert_eq!(o.status.code(), Some(1));
