@@ -5,11 +5,29 @@
 
 use ipc_types::contract::{check_instants, plan_from_wire, Refusal, Sequence};
 use ipc_types::messages::{ControlOutput, Header, Wake};
-use stc_core::supervisor::Phase;
+use stc_core::supervisor::{ControlDecision, Phase};
 use stc_core::{Nanos, Plan, Pose, RunSpec, Supervisor};
 use stc_runtime::{Context, Input, Msg, Outbox, Task, TaskError};
 
 const WAKE: &str = "wake-up";
+
+/// The output that answers `wake` with the supervisor's decision `d`. Public for the
+/// scheduler's tests, which answer its wake-ups as the controller does.
+pub fn control_output(wake: &Wake, d: &ControlDecision) -> ControlOutput {
+    ControlOutput {
+        header: Header::at(wake.sample_time_ns),
+        update_index: wake.update_index,
+        v: d.u.v,
+        w: d.u.w,
+        lyapunov: d.lyapunov,
+        lyapunov_rate: d.lyapunov_rate,
+        phase: d.phase.code(),
+        stopped: d.stopped as u8,
+        has_switch: d.switch_time.is_some() as u8,
+        switch_time_ns: d.switch_time.unwrap_or(0),
+        reference_epoch_ns: d.context.reference_epoch,
+    }
+}
 
 /// The controller's state: the supervisor and the plan.
 ///
@@ -164,19 +182,7 @@ impl ControllerLogic {
         let plan = self.plan.as_ref().expect("computed only with a plan");
         let mut supervisor = self.supervisor.clone();
         let d = supervisor.decide(wake.sample_time_ns, Pose::new(wake.x, wake.y, wake.theta), plan);
-        let out = ControlOutput {
-            header: Header::at(wake.sample_time_ns),
-            update_index: wake.update_index,
-            v: d.u.v,
-            w: d.u.w,
-            lyapunov: d.lyapunov,
-            lyapunov_rate: d.lyapunov_rate,
-            phase: d.phase.code(),
-            stopped: d.stopped as u8,
-            has_switch: d.switch_time.is_some() as u8,
-            switch_time_ns: d.switch_time.unwrap_or(0),
-            reference_epoch_ns: d.context.reference_epoch,
-        };
+        let out = control_output(wake, &d);
         if !out.is_finite() {
             return Err(Refusal::NonFiniteOutput(wake.update_index));
         }

@@ -7,6 +7,7 @@ use ipc_types::messages::{ControlOutput, Header, LinkDelay, LinkInfo, Measuremen
 use ipc_types::Refusal;
 use stc_core::{Nanos, RunSpec, Supervisor, TriggerReason};
 use stc_runtime::DelayBound;
+use stc_tasks::controller::control_output;
 use stc_tasks::scheduler::SchedulerLogic;
 
 fn spec() -> RunSpec {
@@ -25,26 +26,14 @@ fn measurement(index: u64, t: i64) -> Measurement {
     }
 }
 
+/// The controller's answer to `wake` from a supervisor fresh at that sample.
 fn output_for(spec: &RunSpec, wake: &Wake) -> ControlOutput {
-    let mut sup = Supervisor::new(spec.controller);
-    let d = sup.decide(
+    let decision = Supervisor::new(spec.controller).decide(
         wake.sample_time_ns,
         stc_core::Pose::new(wake.x, wake.y, wake.theta),
         &spec.plan,
     );
-    ControlOutput {
-        header: Header::at(wake.sample_time_ns),
-        update_index: wake.update_index,
-        v: d.u.v,
-        w: d.u.w,
-        lyapunov: d.lyapunov,
-        lyapunov_rate: d.lyapunov_rate,
-        phase: d.phase.code(),
-        stopped: d.stopped as u8,
-        has_switch: 0,
-        switch_time_ns: 0,
-        reference_epoch_ns: d.context.reference_epoch,
-    }
+    control_output(wake, &decision)
 }
 
 #[test]
