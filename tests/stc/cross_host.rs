@@ -24,14 +24,7 @@ fn free_port() -> u16 {
 
 /// `stc args…`, its output read as it runs.
 fn spawn(args: &[&str]) -> Drained {
-    stc()
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
-        .into()
+    Drained::spawn(stc().args(args))
 }
 
 /// The trace's records, without what names the run (its id) or the wall clock (logs).
@@ -635,18 +628,14 @@ impl Namespaces {
 
     /// `stc ARGS` run in one namespace (`centre` or `robot`), its output read as it runs.
     fn stc_in(&self, host: &str, args: &[&str]) -> Drained {
-        Command::new("bash")
-            .arg(&self.script)
-            .arg(host)
-            .arg(env!("CARGO_BIN_EXE_stc"))
-            .args(args)
-            .envs(self.env.iter().map(|(k, v)| (*k, v.as_str())))
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
-            .into()
+        Drained::spawn(
+            Command::new("bash")
+                .arg(&self.script)
+                .arg(host)
+                .arg(env!("CARGO_BIN_EXE_stc"))
+                .args(args)
+                .envs(self.env.iter().map(|(k, v)| (*k, v.as_str()))),
+        )
     }
 }
 

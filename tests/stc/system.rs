@@ -7,7 +7,7 @@
 use crate::{json, output, read_json, stc};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Output, Stdio};
+use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// Processes whose command line mentions `needle` (the run's unique output folder).
@@ -721,6 +721,19 @@ pub(crate) struct Drained {
     child: Child,
     stdout: std::thread::JoinHandle<Vec<u8>>,
     stderr: std::thread::JoinHandle<Vec<u8>>,
+}
+
+impl Drained {
+    /// Starts `command` without stdin, its stdout and stderr read as it runs.
+    pub(crate) fn spawn(command: &mut Command) -> Drained {
+        command
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+            .into()
+    }
 }
 
 impl From<Child> for Drained {
