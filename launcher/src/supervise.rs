@@ -141,7 +141,9 @@ impl ProcessGroup {
                     killed_while: None,
                 },
             };
-            alive.lock().expect("lock")[index] = false;
+            // Under the lock: whoever sees this child not running finds its exit queued.
+            let mut alive = alive.lock().expect("lock");
+            alive[index] = false;
             let _ = tx.send(exit);
         });
         Ok(pid)
@@ -238,9 +240,10 @@ impl ProcessGroup {
                 exits.push(e);
             }
         }
+        // What each one still running was doing, for the error that reports its kill.
+        let mut stuck: Vec<(String, String)> = Vec::new();
         if self.running() > 0 {
-            // What each one was doing, for the error that reports its kill.
-            let stuck: Vec<(String, String)> = {
+            stuck = {
                 let alive = self.alive.lock().expect("lock");
                 self.pids
                     .iter()
@@ -252,15 +255,20 @@ impl ProcessGroup {
             self.signal_all(libc::SIGKILL);
             while self.running() > 0 {
                 match self.next_exit(Duration::from_secs(2)) {
-                    Some(mut e) => {
-                        e.killed_while = stuck
-                            .iter()
-                            .find(|(n, _)| *n == e.service)
-                            .map(|(_, t)| t.clone());
-                        exits.push(e)
-                    }
+                    Some(e) => exits.push(e),
                     None => break,
                 }
+            }
+        }
+        // The exits queued since the last look: a child that ended on the signal before the
+        // loop above looked is not running, and its exit is queued (the waiter sets both
+        // under one lock).
+        while let Some(e) = self.next_exit(Duration::ZERO) {
+            exits.push(e);
+        }
+        for e in &mut exits {
+            if let Some((_, threads)) = stuck.iter().find(|(n, _)| *n == e.service) {
+                e.killed_while = Some(threads.clone());
             }
         }
         exits

@@ -2,7 +2,7 @@
 
 use stc::supervise::{threads_of, ProcessGroup};
 use std::process::Command;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 #[test]
 fn a_killed_process_reports_where_its_threads_were() {
@@ -11,13 +11,22 @@ fn a_killed_process_reports_where_its_threads_were() {
     // killed after the grace, and its exit says what its threads were doing.
     let mut sleeper = Command::new("sh");
     sleeper.args(["-c", "trap '' TERM; exec sleep 30"]);
-    group.spawn("sleeper", sleeper).unwrap();
-    std::thread::sleep(Duration::from_millis(200));
+    let pid = group.spawn("sleeper", sleeper).unwrap();
+    // Once it is `sleep`, the shell has set the trap (a fixed wait was too short on a loaded
+    // machine: the shell died of the SIGTERM itself).
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while std::fs::read_to_string(format!("/proc/{pid}/comm")).unwrap_or_default() != "sleep\n" {
+        assert!(Instant::now() < deadline, "the sleeper never became `sleep`");
+        std::thread::sleep(Duration::from_millis(5));
+    }
     let exits = group.stop_all(Duration::from_millis(100));
     assert_eq!(exits.len(), 1);
     let e = &exits[0];
     assert_eq!((e.service.as_str(), e.signal), ("sleeper", Some(libc::SIGKILL)));
-    let threads = e.killed_while.as_deref().expect("the killed process's threads");
+    let threads = e
+        .killed_while
+        .as_deref()
+        .unwrap_or_else(|| panic!("the killed process's threads: {e:?}"));
     assert!(threads.starts_with("sleep S"), "{threads}");
     assert!(
         e.describe().contains("[its threads then: sleep S"),
