@@ -7,6 +7,7 @@
 
 pub mod channel_cli;
 pub mod cli;
+pub mod cores;
 pub mod experiments_cli;
 pub mod input;
 pub mod replay_cli;

@@ -3,6 +3,7 @@
 //! Why this file is long: `stc run`'s input checks, the supervision loop over the graph and the
 //! summary printing; the loop is one function by design, driven by the graph's declarations.
 
+use crate::cores::CoreClaim;
 use crate::input::{FleetArgs, ScenarioArgs};
 use crate::supervise::{pass_fd, Exit, ProcessGroup};
 use crate::CommandError;
@@ -58,14 +59,14 @@ pub struct RunArgs {
     #[arg(long)]
     pub json: bool,
     /// Pin the five services' event loops to this CPU core while the run lasts (start-up and
-    /// shut-down use every core) [default with --clock sim: the first core this command may
-    /// run on; with --clock wall: no pinning]. In sim mode the services work strictly one
-    /// after another, and a wake-up on the same core costs about half as much as one that
-    /// crosses cores, so one core runs the loop faster than several (see BENCHMARKS.md).
+    /// shut-down use every core) [default with --clock sim: of the cores this command may run
+    /// on, the one the fewest other `stc run`s hold at the time; with --clock wall: no
+    /// pinning]. In sim mode the services work strictly one after another, and a wake-up on
+    /// the same core costs about half as much as one that crosses cores, so one core runs the
+    /// loop faster than several (see BENCHMARKS.md).
     #[arg(long, value_name = "N", conflicts_with = "no_pin")]
     pub cpu: Option<usize>,
-    /// Do not pin the services: let them run on any core (e.g. for several runs at once,
-    /// which would otherwise share one core).
+    /// Do not pin the services: let them run on any core.
     #[arg(long)]
     pub no_pin: bool,
     /// What to do when a service dies mid-run (killed by a signal, or exiting with a
@@ -246,20 +247,42 @@ pub enum RestartPolicy {
 }
 
 impl RunArgs {
-    /// The core the services are pinned to, if any (see [`RunArgs::cpu`]); an error if the
-    /// requested core is not one this process may run on.
-    pub fn pinned_cpu(&self) -> Result<Option<usize>, CommandError> {
+    /// Where the services' loops run (see [`RunArgs::cpu`]); an error if the requested core
+    /// is not one this process may run on.
+    pub fn pinning(&self) -> Result<Pinning, CommandError> {
         if self.no_pin {
-            return Ok(None);
+            return Ok(Pinning::Unpinned);
         }
         let allowed = crate::supervise::allowed_cpus();
         match self.cpu {
-            Some(cpu) if allowed.is_empty() || allowed.contains(&cpu) => Ok(Some(cpu)),
+            Some(cpu) if allowed.is_empty() || allowed.contains(&cpu) => Ok(Pinning::Core(cpu)),
             Some(cpu) => Err(CommandError::Input(format!(
                 "--cpu {cpu}: this process may run only on cores {allowed:?}"
             ))),
-            None if self.clock == ClockMode::Sim => Ok(allowed.first().copied()),
-            None => Ok(None),
+            None if self.clock == ClockMode::Sim => Ok(Pinning::LeastClaimed(allowed)),
+            None => Ok(Pinning::Unpinned),
+        }
+    }
+}
+
+/// Where a run's services run their loops while it lasts.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Pinning {
+    /// On every core (`--no-pin`, and `--clock wall` without `--cpu`).
+    Unpinned,
+    /// On the core given (`--cpu N`).
+    Core(usize),
+    /// On the core of these that the fewest other runs hold (`--clock sim`'s default).
+    LeastClaimed(Vec<usize>),
+}
+
+impl Pinning {
+    /// The core to pin to, held for as long as the claim lives.
+    pub fn claim(&self) -> Option<CoreClaim> {
+        match self {
+            Pinning::Unpinned => None,
+            Pinning::Core(cpu) => Some(CoreClaim::given(*cpu)),
+            Pinning::LeastClaimed(allowed) => CoreClaim::least_claimed(allowed),
         }
     }
 }
@@ -324,7 +347,7 @@ fn prepare(args: &RunArgs) -> Result<Prepared, CommandError> {
             )));
         }
     }
-    args.pinned_cpu()?;
+    args.pinning()?;
     args.split()?;
     args.check_compensation()?;
     if let Some(ids) = args.robot_ids.filter(|ids| ids.last >= fleet.len()) {
@@ -447,7 +470,9 @@ fn supervise(
     reactor.attach(&statuses)?;
 
     let exe = std::env::current_exe().context("locating the stc executable")?;
-    let cpu = args.pinned_cpu()?;
+    // Held until the run ends: other runs meanwhile take the other cores first.
+    let core = args.pinning()?.claim();
+    let cpu = core.as_ref().map(CoreClaim::cpu);
     let split = args.split()?;
     // The robot host's launcher only supervises: the centre's run control reaches its
     // services through the bridge.
