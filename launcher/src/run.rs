@@ -15,7 +15,7 @@ use ipc_types::topic::Namespace;
 use stc_runtime::graph::{Ends, Graph, Host, Process, RunShape};
 use stc_runtime::{create_node, ClockMode, Counters, Reactor, TopicPublisher, TopicSubscriber};
 pub use stc_tasks::monitor::replay::RunSummary;
-use stc_tasks::monitor::SystemSummary;
+use stc_tasks::monitor::{RunConduct, SystemSummary};
 use std::net::{SocketAddr, TcpListener};
 use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
@@ -926,11 +926,9 @@ pub fn format_run_summary(s: &RunSummary, out: &Path) -> String {
                 "unaccounted     {} publishes\n",
                 f.unaccounted_publishes
             ));
-            let rejected: u64 = f.rejected.values().sum();
+            let rejected: u64 = f.conduct.rejected.values().sum();
             text.push_str(&format!("rejected        {rejected} messages, every process\n"));
-            if let Some(l) = &f.link {
-                text.push_str(&format_link(l));
-            }
+            text.push_str(&format_restarts_and_link(&f.conduct));
             text.push_str(&format!("trace           {}\n", out.join("trace.mcap").display()));
             text
         }
@@ -957,9 +955,22 @@ pub fn format_summary(s: &SystemSummary, out: &Path) -> String {
             percentiles(l)
         ));
     }
-    let rejected: Vec<String> = s.rejected.iter().map(|(k, v)| format!("{k} {v}")).collect();
+    let rejected: Vec<String> = s
+        .conduct
+        .rejected
+        .iter()
+        .map(|(k, v)| format!("{k} {v}"))
+        .collect();
     text.push_str(&format!("rejected        {}\n", rejected.join("   ")));
-    for r in &s.restarts {
+    text.push_str(&format_restarts_and_link(&s.conduct));
+    text.push_str(&format!("trace           {}\n", out.join("trace.mcap").display()));
+    text
+}
+
+/// The restarts' and the link's lines of a summary, one robot or a fleet.
+fn format_restarts_and_link(c: &RunConduct) -> String {
+    let mut text = String::new();
+    for r in &c.restarts {
         let how = match (r.signal, r.exit_code) {
             (Some(sig), _) => format!("killed by signal {sig}"),
             (None, Some(code)) => format!("exited with code {code}"),
@@ -970,10 +981,9 @@ pub fn format_summary(s: &SystemSummary, out: &Path) -> String {
             r.service, r.t_sim_s
         ));
     }
-    if let Some(l) = &s.link {
+    if let Some(l) = &c.link {
         text.push_str(&format_link(l));
     }
-    text.push_str(&format!("trace           {}\n", out.join("trace.mcap").display()));
     text
 }
 

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use stc_core::fleet::{FleetReport, FleetSpec, LinkAccounting};
 use stc_core::Nanos;
 
-use super::{LinkCounter, MonitorLogic, RestartRecord};
+use super::{LinkCounter, MonitorLogic, RestartRecord, RunConduct};
 
 /// The summary of a fleet run: what `stc simulate --robots N --json` prints, plus the run's
 /// own accounting.
@@ -27,20 +27,9 @@ pub struct FleetSummary {
     /// or the medium's log entries beyond what it saw, and every sequence number skipped. A
     /// run with any fails.
     pub unaccounted_publishes: u64,
-    /// Messages each process rejected as corrupt or impossible, by process name.
-    #[serde(default)]
-    pub rejected: BTreeMap<String, u64>,
-    /// Processes that died mid-run and were restarted, in order.
-    #[serde(default)]
-    pub restarts: Vec<RestartRecord>,
-    /// A fleet split over hosts: what the centre's bridge measured of the link, every robot's
-    /// updates together (absent on one host).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub link: Option<crate::bridge::LinkSummary>,
-    /// A run stopped before its end: why, and up to when it was recorded. Absent for a whole
-    /// run.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub end_reason: Option<String>,
+    /// How the run went: rejections, restarts, the link, an early end.
+    #[serde(flatten)]
+    pub conduct: RunConduct,
 }
 
 /// What the processes of a fleet run say they published (their final statuses).
@@ -174,21 +163,7 @@ impl FleetRecord {
             },
             clock: clock.to_string(),
             unaccounted_publishes: unaccounted,
-            rejected: claims
-                .rejected
-                .iter()
-                .map(|(name, n)| {
-                    let n = if name == "monitor" {
-                        self.rejected()
-                    } else {
-                        n.unwrap_or(0)
-                    };
-                    (name.clone(), n)
-                })
-                .collect(),
-            restarts,
-            link: None,
-            end_reason: None,
+            conduct: RunConduct::of_whole_run(&claims.rejected, self.rejected(), restarts),
         }
     }
 }

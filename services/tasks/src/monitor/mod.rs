@@ -184,21 +184,58 @@ pub struct SystemSummary {
     pub channel: ChannelAccounting,
     /// Lateness of each update against its scheduled instant (wall clock only).
     pub lateness: Option<UpdateStats>,
-    /// Messages each service rejected as corrupt or impossible (non-finite, out of order,
-    /// impossible instants, unknown codes), by service name; 0 in a normal run.
+    /// How the run went: rejections, restarts, the link, an early end.
+    #[serde(flatten)]
+    pub conduct: RunConduct,
+}
+
+/// What every `stc run` summary says of how the run went, one robot or a fleet (the last
+/// fields of both summaries).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunConduct {
+    /// Messages each process rejected as corrupt or impossible (non-finite, out of order,
+    /// impossible instants, unknown codes), by process name; 0 in a normal run.
     #[serde(default)]
     pub rejected: BTreeMap<String, u64>,
-    /// Services that died mid-run and were restarted, in order.
+    /// Processes that died mid-run and were restarted, in order.
     #[serde(default)]
     pub restarts: Vec<RestartRecord>,
-    /// A run split over two hosts: what the centre's bridge measured of the link (absent on
-    /// one host).
+    /// A run split over hosts: what the centre's bridge measured of the link, every robot's
+    /// updates together (absent on one host).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub link: Option<crate::bridge::LinkSummary>,
     /// A run stopped before its end: why, and up to when it was recorded (the summary is of
     /// what was recorded). Absent for a whole run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub end_reason: Option<String>,
+}
+
+impl RunConduct {
+    /// The conduct of a whole run: each process's rejections as its final status claimed them
+    /// (0 for a claim that never came), except the monitor's, which is `monitor_rejected`.
+    pub fn of_whole_run(
+        claimed: &BTreeMap<String, Option<u64>>,
+        monitor_rejected: u64,
+        restarts: Vec<RestartRecord>,
+    ) -> Self {
+        let rejected = claimed
+            .iter()
+            .map(|(name, n)| {
+                let n = if name == "monitor" {
+                    monitor_rejected
+                } else {
+                    n.unwrap_or(0)
+                };
+                (name.clone(), n)
+            })
+            .collect();
+        Self {
+            rejected,
+            restarts,
+            link: None,
+            end_reason: None,
+        }
+    }
 }
 
 /// What the monitor checks and counts of an emulated channel.
@@ -860,21 +897,7 @@ impl MonitorLogic {
                 safety_stops: publishers.safety_stops.unwrap_or(0),
             },
             lateness: (clock == "wall").then(|| self.lateness()).flatten(),
-            rejected: publishers
-                .rejected
-                .iter()
-                .map(|(name, n)| {
-                    let n = if name == "monitor" {
-                        self.rejected
-                    } else {
-                        n.unwrap_or(0)
-                    };
-                    (name.clone(), n)
-                })
-                .collect(),
-            restarts: self.restarts.clone(),
-            link: None,
-            end_reason: None,
+            conduct: RunConduct::of_whole_run(&publishers.rejected, self.rejected, self.restarts.clone()),
         }
     }
 }

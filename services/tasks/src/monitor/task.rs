@@ -20,10 +20,10 @@ use stc_core::Nanos;
 use stc_runtime::{Context, Input, Msg, Outbox, Task, TaskError};
 use stc_trace::{ChannelLoadRecord, PoseInFrame, Record, RunInfo, TraceWriter, TraceWriterOptions};
 
-use super::fleet::{FleetClaims, FleetRecord, FleetSummary};
+use super::fleet::{FleetClaims, FleetRecord};
 use super::trace_thread::TraceThread;
 use super::view::ViewFeed;
-use super::{MonitorLogic, PublisherCounts, RestartRecord, SystemSummary};
+use super::{MonitorLogic, PublisherCounts, RestartRecord};
 
 /// Robot and reference poses go to the trace every this many metric samples (10 ms at 1 ms).
 const POSE_DECIMATION: i64 = 10;
@@ -445,14 +445,16 @@ impl MonitorTask {
     /// The run's summary as JSON; `end_reason` for a run stopped before its end.
     fn summary(&self, end_reason: Option<String>) -> Result<serde_json::Value> {
         Ok(match &self.record {
-            Accounts::One(logic) => serde_json::to_value(SystemSummary {
-                end_reason,
-                ..logic.summary(self.clock, self.claims.clone())
-            })?,
-            Accounts::Fleet(f) => serde_json::to_value(FleetSummary {
-                end_reason,
-                ..f.summary(self.clock, &self.fleet_claims, self.restarts.clone())
-            })?,
+            Accounts::One(logic) => {
+                let mut s = logic.summary(self.clock, self.claims.clone());
+                s.conduct.end_reason = end_reason;
+                serde_json::to_value(s)?
+            }
+            Accounts::Fleet(f) => {
+                let mut s = f.summary(self.clock, &self.fleet_claims, self.restarts.clone());
+                s.conduct.end_reason = end_reason;
+                serde_json::to_value(s)?
+            }
         })
     }
 
