@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use stc_core::fleet::{FleetReport, FleetSpec, LinkAccounting};
 use stc_core::Nanos;
 
-use super::{LinkCounter, MonitorLogic, RestartRecord, RunConduct};
+use super::{every_process_reported, LinkCounter, MonitorLogic, RestartRecord, RunConduct};
 
 /// The summary of a fleet run: what `stc simulate --robots N --json` prints, plus the run's
 /// own accounting.
@@ -51,10 +51,7 @@ impl FleetClaims {
         self.uplink.iter().all(Option::is_some)
             && self.downlink.is_some()
             && self.log.is_some()
-            && self
-                .rejected
-                .iter()
-                .all(|(name, n)| name == "monitor" || n.is_some())
+            && every_process_reported(&self.rejected)
     }
 }
 

@@ -98,6 +98,18 @@ pub struct PublisherCounts {
     pub safety_stops: Option<u64>,
 }
 
+impl PublisherCounts {
+    /// True once every claim is in.
+    pub fn complete(&self) -> bool {
+        self.uplink.is_some() && self.downlink.is_some() && every_process_reported(&self.rejected)
+    }
+}
+
+/// True once every process but the monitor (which counts its own) has claimed its rejections.
+pub(crate) fn every_process_reported(rejected: &BTreeMap<String, Option<u64>>) -> bool {
+    rejected.iter().all(|(name, n)| name == "monitor" || n.is_some())
+}
+
 /// The channel accounting of a run.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ChannelAccounting {

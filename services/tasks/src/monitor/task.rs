@@ -461,15 +461,7 @@ impl MonitorTask {
     /// Writes the summary once the run is over and every publish is accounted for.
     fn finish_if_complete(&mut self) -> Result<()> {
         let claims_in = match &self.record {
-            Accounts::One(_) => {
-                self.claims.uplink.is_some()
-                    && self.claims.downlink.is_some()
-                    && self
-                        .claims
-                        .rejected
-                        .iter()
-                        .all(|(name, n)| name == "monitor" || n.is_some())
-            }
+            Accounts::One(_) => self.claims.complete(),
             Accounts::Fleet(_) => self.fleet_claims.complete(),
         };
         // Every measurement the plants say they sent has been drained (a relay may deliver the
